@@ -1,0 +1,87 @@
+"""The ``stictiontools`` command: linearize the tank (28), run a valve law on a CSV file.
+
+Subcommands follow DESIGN.md; bad input prints one line and exits with status 2.
+"""
+import argparse
+import json
+import sys
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+def _linearize(args):
+    from .linearize import linearize, operating_point
+    from .processes import QuadrupleTank
+
+    proc = QuadrupleTank(args.preset).discretize(args.Ts, nsub=args.nsub)
+    op = operating_point(proc, chi=args.chi)
+    lin = linearize(proc, op.xi, op.chi)
+    out = {"preset": args.preset, "Ts": args.Ts, "chi": op.chi.tolist(),
+           "xi": op.xi.tolist(), "y": op.y.tolist(), "A": lin.A.tolist(),
+           "B": lin.B.tolist(), "C": lin.C.tolist(), "dt": lin.dt}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        np.set_printoptions(precision=4, suppress=True)
+        print(f"quadruple tank, preset {args.preset!r}, Ts = {args.Ts} s")
+        print(f"chi_ss = {op.chi}\nxi_ss  = {op.xi}\nA =\n{lin.A}\nB =\n{lin.B}")
+
+
+def _valve(args):
+    from .valves import HeStiction
+
+    try:
+        data = np.loadtxt(args.input, delimiter=",", ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--input: cannot read a numeric CSV file ({exc})") from None
+    ncol = data.shape[1]
+    for name in ("fs", "fd", "x0"):
+        if len(getattr(args, name)) not in (1, ncol):
+            raise ValueError(f"--{name}: give one value or one per input column ({ncol})")
+    law = HeStiction(np.broadcast_to(args.fs, ncol), np.broadcast_to(args.fd, ncol), args.M)
+    chi = law.simulate(data, np.broadcast_to(args.x0, ncol))
+    header = ",".join([f"u{i}" for i in range(ncol)] + [f"chi{i}" for i in range(ncol)])
+    np.savetxt(args.output, np.hstack([data, chi]), delimiter=",", header=header,
+               comments="", fmt="%.10g")
+
+
+def _parser():
+    p = argparse.ArgumentParser(
+        prog="stictiontools",
+        description="MPC of processes with sticky valves (Bacci di Capaci et al.).")
+    sub = p.add_subparsers(dest="command", required=True)
+    lin = sub.add_parser("linearize", help="operating point and matrix (28)")
+    lin.add_argument("--preset", default="paper", choices=["paper", "table1", "johansson"])
+    lin.add_argument("--chi", type=float, nargs=2, default=[39.58, 38.15],
+                     metavar=("CHI1", "CHI2"), help="valve positions [%%]")
+    lin.add_argument("--Ts", type=float, default=5.0, help="sample time [s]")
+    lin.add_argument("--nsub", type=int, default=1, help="RK4 steps per sample")
+    lin.add_argument("--json", action="store_true", help="print one JSON object")
+    lin.set_defaults(func=_linearize)
+    val = sub.add_parser("valve", help="He's semiphysical law on a recorded input")
+    val.add_argument("--fs", type=float, nargs="+", required=True)
+    val.add_argument("--fd", type=float, nargs="+", required=True)
+    val.add_argument("--M", type=float, default=1.99)
+    val.add_argument("--x0", type=float, nargs="+", default=[0.0],
+                     help="valve position before the first sample")
+    val.add_argument("--input", required=True, help="CSV, one column per valve")
+    val.add_argument("--output", required=True, help="CSV with u and chi columns")
+    val.set_defaults(func=_valve)
+    return p
+
+
+def main(argv=None):
+    """Entry point of the ``stictiontools`` console command."""
+    args = _parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, RuntimeError, OSError) as exc:
+        print(f"stictiontools {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

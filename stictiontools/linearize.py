@@ -1,0 +1,144 @@
+"""Operating points and discrete Jacobians of the process and of plant (3): matrix (28).
+
+:func:`operating_point` solves f(xi, chi) = xi for given valve positions (or for given
+output targets), :func:`linearize` returns the Jacobians there as a discrete
+``control.StateSpace``, :func:`plant_jacobians` those of the whole plant z = [chi_{k-1}, xi]
+in the active valve modes (what the EKF (13) of the stiction-embedding MPC needs).
+"""
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from ._checks import as_finite
+
+__all__ = ["OperatingPoint", "operating_point", "linearize", "plant_jacobians"]
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """An equilibrium xi = f(xi, chi) with its output y = C xi."""
+
+    xi: np.ndarray
+    chi: np.ndarray
+    y: np.ndarray
+    residual: float
+
+
+def _newton(residual, jacobian, w0, tol, maxiter):
+    """Damped Newton on residual(w) = 0 (halving the step until |r| decreases)."""
+    w = np.array(w0, dtype=float)
+    r = residual(w)
+    for _ in range(maxiter):
+        if np.linalg.norm(r, np.inf) < tol:
+            break
+        step = np.linalg.lstsq(jacobian(w), -r, rcond=None)[0]
+        t = 1.0
+        while t > 1e-8:
+            w_new = w + t * step
+            r_new = residual(w_new)
+            if np.linalg.norm(r_new) < np.linalg.norm(r):
+                break
+            t *= 0.5
+        w, r = w_new, r_new
+    return w, float(np.linalg.norm(r, np.inf))
+
+
+def operating_point(process, chi=None, y=None, xi0=None, chi0=None, tol=1e-12,
+                    maxiter=100):
+    """Equilibrium of a discrete process for valve positions `chi` or outputs `y`.
+
+    Parameters
+    ----------
+    process : DiscreteProcess
+    chi : array_like, shape (m,), optional
+        Valve positions; the levels follow.
+    y : array_like, shape (p,), optional
+        Output targets (p = m); valve positions and levels follow.
+    xi0, chi0 : array_like, optional
+        Starting guesses for Newton's method (default: 10 and 50 everywhere).
+    tol : float
+        Tolerance on the equilibrium residual (inf-norm).
+
+    Returns
+    -------
+    OperatingPoint
+
+    Examples
+    --------
+    >>> from stictiontools.processes import QuadrupleTank
+    >>> op = operating_point(QuadrupleTank().discretize(5.0), chi=[39.58, 38.15])
+    >>> np.round(op.xi, 2).tolist()
+    [12.0, 12.19, 1.51, 1.42]
+    """
+    n, m = process.n, process.m
+    xi0 = np.full(n, 10.0) if xi0 is None else as_finite("xi0", xi0, shape=(n,))
+    if (chi is None) == (y is None):
+        raise ValueError("give exactly one of chi (valve positions) or y (outputs)")
+    if chi is not None:
+        chi = as_finite("chi", chi, shape=(m,))
+        xi, res = _newton(lambda x: process.f(x, chi) - x,
+                          lambda x: process.jacobians(x, chi)[0] - np.eye(n),
+                          xi0, tol, maxiter)
+    else:
+        y = as_finite("y", y, shape=(process.p,))
+        chi0 = np.full(m, 50.0) if chi0 is None else as_finite("chi0", chi0, shape=(m,))
+
+        def residual(w):
+            x, c = w[:n], w[n:]
+            return np.concatenate([process.f(x, c) - x, process.h(x) - y])
+
+        def jac(w):
+            A, B = process.jacobians(w[:n], w[n:])
+            return np.block([[A - np.eye(n), B], [process.C, np.zeros((process.p, m))]])
+
+        w, res = _newton(residual, jac, np.concatenate([xi0, chi0]), tol, maxiter)
+        xi, chi = w[:n], w[n:]
+    if not res < max(tol, 1e-8):
+        raise RuntimeError(f"no equilibrium found: residual {res:.3g} after {maxiter} "
+                           "Newton steps (is the target reachable?)")
+    return OperatingPoint(xi, chi, process.h(xi), res)
+
+
+def linearize(process, xi, chi, name=None):
+    """Jacobians of the process map at (xi, chi) as a discrete ``control.StateSpace``.
+
+    For the quadruple tank at the operating point of Section 4.2 this is matrix (28).
+
+    Returns
+    -------
+    control.StateSpace
+        A = df/dxi, B = df/dchi, C, D = 0, with ``dt`` and the process's signal names.
+    """
+    xi = as_finite("xi", xi, shape=(process.n,))
+    chi = as_finite("chi", chi, shape=(process.m,))
+    A, B = process.jacobians(xi, chi)
+    return control.ss(A, B, process.C, 0, dt=process.dt, name=name,
+                      states=process.state_labels, inputs=process.input_labels,
+                      outputs=process.output_labels)
+
+
+def plant_jacobians(plant, z, u):
+    """Jacobians of plant (3), z+ = [phi(chi_prev, u); f(xi, phi(chi_prev, u))].
+
+    Parameters
+    ----------
+    plant : HammersteinPlant
+    z : array_like, shape (m + n,)
+        [chi_{k-1}, xi_k].
+    u : array_like, shape (m,)
+
+    Returns
+    -------
+    Az, Bz : ndarray
+        dz+/dz and dz+/du in the valve modes active at (z, u).
+    """
+    m = plant.m
+    z = np.asarray(z, float)
+    u = np.asarray(u, float)
+    chi = plant.valve_step(z[:m], u)
+    dx, du = plant.valve_partials(z[:m], u)
+    A, B = plant.process.jacobians(z[m:], chi)
+    Az = np.block([[np.diag(dx), np.zeros((m, plant.process.n))], [B * dx, A]])
+    Bz = np.vstack([np.diag(du), B * du])
+    return Az, Bz
