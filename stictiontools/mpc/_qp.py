@@ -1,0 +1,44 @@
+"""Small helpers for building the DPP problems: weight factors and bounds."""
+import numpy as np
+
+from .._checks import as_matrix, as_finite
+
+
+def factor(name, W, n):
+    """L with L'L = W for a PSD weight W (n x n): sum_squares(L @ e) = e' W e.
+
+    sum_squares(L @ (x - p)) keeps cvxpy on the DPP fast path, where
+    quad_form(x - p, W) with a Parameter inside falls off it (NOTES.md).
+    """
+    W = as_matrix(name, W, (n, n))
+    if not np.allclose(W, W.T):
+        raise ValueError(f"{name} must be symmetric")
+    w, V = np.linalg.eigh(W)
+    if w.min() < -1e-12 * max(1.0, w.max()):
+        raise ValueError(f"{name} must be positive semidefinite")
+    keep = w > 1e-14 * max(1.0, w.max())
+    return (np.sqrt(w[keep])[:, None] * V[:, keep].T)
+
+
+def bounds(name, lo, hi, n):
+    """(lo, hi) as arrays of length n with +-inf for None; lo <= hi is checked."""
+    lo = np.full(n, -np.inf) if lo is None else np.broadcast_to(
+        as_finite(name + "_min", lo) if np.all(np.isfinite(lo)) else np.asarray(lo, float), (n,))
+    hi = np.full(n, np.inf) if hi is None else np.broadcast_to(np.asarray(hi, float), (n,))
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
+        raise ValueError(f"{name} bounds contain NaN")
+    if np.any(lo > hi):
+        raise ValueError(f"{name}_min must be <= {name}_max")
+    return np.array(lo, float), np.array(hi, float)
+
+
+def box(expr, lo, hi):
+    """Constraints lo <= expr <= hi for the finite entries only."""
+    cons = []
+    if np.any(np.isfinite(lo)):
+        i = np.flatnonzero(np.isfinite(lo))
+        cons.append(expr[i] >= lo[i]) if expr.ndim == 1 else cons.append(expr[:, i] >= lo[i])
+    if np.any(np.isfinite(hi)):
+        i = np.flatnonzero(np.isfinite(hi))
+        cons.append(expr[i] <= hi[i]) if expr.ndim == 1 else cons.append(expr[:, i] <= hi[i])
+    return cons

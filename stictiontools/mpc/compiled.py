@@ -1,0 +1,209 @@
+"""A cvxpy problem compiled once and re-solved from its data: the MPC's fast path.
+
+cvxpy canonicalizes a DPP problem into min 1/2 x'Px + q'x + d s.t. A x + b in K, with
+(P, q, d, A, b) affine in the Parameters. When P and A do not depend on them (linear
+MPC), :class:`CompiledQP` takes the affine maps theta -> (q, d, b) from cvxpy once and
+then solves each sample with a persistent solver, skipping cvxpy's 4-13 ms per call.
+"""
+import time
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["CompiledQP", "SolverError", "QPResult"]
+
+
+class SolverError(RuntimeError):
+    """A QP solver failed, was not installed, or returned no usable point."""
+
+
+@dataclass
+class QPResult:
+    """Outcome of one solve; ``status`` in cvxpy's words, ``raw_status`` the solver's."""
+
+    status: str
+    objective: float
+    solve_time: float
+    iterations: int
+    raw_status: str = ""
+
+
+_STATUS = {"solved": "optimal", "Solved": "optimal", "optimal": "optimal",
+           "solved inaccurate": "optimal_inaccurate", "AlmostSolved": "optimal_inaccurate",
+           "optimal_inaccurate": "optimal_inaccurate"}
+
+
+class CompiledQP:
+    """Solve a DPP quadratic program repeatedly with new Parameter values.
+
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+        A DPP problem (``problem.is_dpp()``); refused otherwise.
+    solver : {"auto", "osqp", "clarabel", "cvxpy"}, default "auto"
+        ``"osqp"``/``"clarabel"`` solve the compiled data directly (persistent OSQP
+        workspace updated with ``update``; Clarabel with its data updates);
+        ``"cvxpy"`` calls ``problem.solve`` (the reference path). ``"auto"`` picks OSQP
+        when P and A do not depend on the Parameters (its factorization and warm start
+        carry over: 1.95 ms a sample for the linear MPC at N = 50 against 2.5 ms with
+        Clarabel) and Clarabel otherwise (new matrices each sample, where an
+        interior-point method needs no warm start).
+    solver_opts : dict, optional
+        Passed to the solver (OSQP settings, Clarabel settings, or ``problem.solve``).
+
+    After :meth:`solve`, the Variables of `problem` hold the solution, as after
+    ``problem.solve()``.
+    """
+
+    def __init__(self, problem, solver="auto", solver_opts=None):
+        if not problem.is_dpp():
+            raise ValueError("problem must be DPP (is_dpp() is False)")
+        if solver not in ("auto", "osqp", "clarabel", "cvxpy"):
+            raise ValueError(f"solver must be 'auto', 'osqp', 'clarabel' or 'cvxpy' "
+                             f"(got {solver!r})")
+        self.problem, self.solver = problem, solver
+        self.opts = dict(solver_opts or {})
+        self.params = problem.parameters()
+        self._solver_obj = None
+        if solver == "cvxpy":
+            return
+        for p in self.params:
+            if p.value is None:
+                p.value = np.zeros(p.shape)
+        # the SCIPY backend handles every atom used here (the C++ one warns and falls
+        # back to it for reshape/vstack); enforce_dpp makes a non-DPP problem an error
+        data, _, _ = problem.get_problem_data(
+            cp.CLARABEL if solver == "clarabel" else cp.OSQP, enforce_dpp=True,
+            canon_backend=cp.SCIPY_CANON_BACKEND)
+        pp = data["param_prob"]
+        self._pp = pp
+        self.n_eq = pp.cone_dims.zero
+        if pp.cone_dims.soc or pp.cone_dims.exp or pp.cone_dims.psd:
+            raise ValueError("CompiledQP handles QPs only (zero and nonnegative cones)")
+        self._vars = [(v, pp.var_id_to_col[v.id]) for v in problem.variables()
+                      if v.id in pp.var_id_to_col]
+        # the theta layout: one column per parameter entry, as cvxpy orders them
+        self._theta_index = [(p, pp.param_id_to_col[p.id]) for p in self.params]
+        self.n_theta = pp.total_param_size
+        P, q0, d0, A, b0 = self._apply(np.zeros(self.n_theta))
+        self.P, self.A = sp.triu(sp.csc_matrix(P), format="csc"), sp.csc_matrix(A)
+        # (P, A) are affine in theta: equal at 0 and at two random points means constant
+        rng = np.random.default_rng(0)
+        self._fixed = True
+        for _ in range(2):
+            P1, _, _, A1, _ = self._apply(rng.standard_normal(self.n_theta))
+            if abs(sp.triu(sp.csc_matrix(P1)) - self.P).max() > 0 or \
+                    abs(sp.csc_matrix(A1) - self.A).max() > 0:
+                self._fixed = False
+        if solver == "auto":
+            self.solver = "osqp" if self._fixed else "clarabel"
+        if self._fixed:
+            # exact affine maps theta -> (q, d, b): DPP makes the data affine in theta
+            cols = []
+            for i in range(self.n_theta):
+                e = np.zeros(self.n_theta)
+                e[i] = 1.0
+                _, q, d, _, b = self._apply(e)
+                cols.append(np.concatenate([q - q0, [d - d0], b - b0]))
+            self._J = np.column_stack(cols) if cols else np.zeros((len(q0) + 1 + len(b0), 0))
+            self._c0 = np.concatenate([q0, [d0], b0])
+        self.nx = self.A.shape[1]
+
+    def _apply(self, theta):
+        values = {p.id: theta[c:c + p.size].reshape(p.shape, order="F")
+                  for p, c in self._theta_index}
+        P, q, d, A, b = self._pp.apply_parameters(values, quad_obj=True, keep_zeros=True)
+        return P, q, float(d), A, b
+
+    def _theta(self):
+        th = np.empty(self.n_theta)
+        for p, c in self._theta_index:
+            th[c:c + p.size] = np.asarray(p.value, float).ravel(order="F")
+        return th
+
+    def _data(self):
+        th = self._theta()
+        if self._fixed:
+            v = self._c0 + self._J @ th
+            n = self.nx
+            return None, None, v[:n], v[n], v[n + 1:]
+        P, q, d, A, b = self._apply(th)
+        return sp.triu(sp.csc_matrix(P), format="csc"), sp.csc_matrix(A), q, d, b
+
+    def solve(self):
+        """Solve with the current Parameter values; returns a :class:`QPResult`.
+
+        Raises
+        ------
+        SolverError
+            If the solver reports anything but an optimal (or solved-inaccurate) point.
+        """
+        t0 = time.perf_counter()
+        if self.solver == "cvxpy":
+            try:
+                self.problem.solve(**{"canon_backend": cp.SCIPY_CANON_BACKEND,
+                                      **self.opts})
+            except cp.error.SolverError as exc:
+                raise SolverError(str(exc)) from exc
+            status = self.problem.status
+            if status not in ("optimal", "optimal_inaccurate"):
+                raise SolverError(f"cvxpy returned status {status!r}")
+            return QPResult(_STATUS[status], float(self.problem.value),
+                            time.perf_counter() - t0, -1, status)
+        P, A, q, d, b = self._data()
+        x, status, iters = (self._solve_osqp if self.solver == "osqp"
+                            else self._solve_clarabel)(P, A, q, b)
+        for v, c in self._vars:
+            v.value = x[c:c + v.size].reshape(v.shape, order="F")
+        Pu = self.P if P is None else P
+        obj = float(0.5 * x @ (Pu @ x + Pu.T @ x - Pu.diagonal() * x) + q @ x + d)
+        return QPResult(_STATUS[status], obj, time.perf_counter() - t0, iters, status)
+
+    def _solve_osqp(self, P, A, q, b):
+        import osqp
+        ne = self.n_eq
+        lo = -b
+        up = np.concatenate([-b[:ne], np.full(len(b) - ne, np.inf)])
+        if self._solver_obj is None:
+            self._solver_obj = osqp.OSQP()
+            opts = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True,
+                        max_iter=20000)
+            opts.update(self.opts)
+            self._solver_obj.setup(self.P if P is None else P, q,
+                                   self.A if A is None else A, lo, up, **opts)
+        else:
+            kw = dict(q=q, l=lo, u=up)
+            if P is not None:
+                kw.update(Px=P.data, Ax=A.data)
+            self._solver_obj.update(**kw)
+        res = self._solver_obj.solve(raise_error=False)
+        status = res.info.status
+        if status not in ("solved", "solved inaccurate"):
+            raise SolverError(f"OSQP returned status {status!r}")
+        return res.x, status, res.info.iter
+
+    def _solve_clarabel(self, P, A, q, b):
+        import clarabel
+        ne = self.n_eq
+        cones = [clarabel.ZeroConeT(ne), clarabel.NonnegativeConeT(len(b) - ne)]
+        cones = [c for c, k in zip(cones, (ne, len(b) - ne)) if k]
+        Pm = self.P if P is None else P
+        Am = -(self.A if A is None else A)
+        if self._solver_obj is None:
+            settings = clarabel.DefaultSettings()
+            settings.verbose = False
+            for k, v in self.opts.items():
+                setattr(settings, k, v)
+            self._solver_obj = clarabel.DefaultSolver(Pm, q, sp.csc_matrix(Am), b, cones,
+                                                      settings)
+        elif P is None:
+            self._solver_obj.update(q=q, b=b)
+        else:
+            self._solver_obj.update(P=Pm, q=q, A=sp.csc_matrix(Am), b=b)
+        res = self._solver_obj.solve()
+        status = str(res.status)
+        if status not in ("Solved", "AlmostSolved"):
+            raise SolverError(f"Clarabel returned status {status!r}")
+        return np.asarray(res.x), status, res.iterations

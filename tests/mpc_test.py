@@ -1,0 +1,212 @@
+"""Offset-free MPC core (Section 3.2): models, EKF, target, dynamic optimizer, closed loop."""
+import warnings
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from stictiontools import (HeStiction, LinearProcess, QuadrupleTank, hammerstein,
+                           valve)
+from stictiontools.metrics import interval_stats, jcl, jcl_weights
+from stictiontools.mpc import (EKF, CompiledQP, DynamicOptimizer, EmbeddingModel,
+                               LinearModel, StictionInversionMPC, StictionUnawareMPC,
+                               TargetOptimizer, UnawareModel)
+from stictiontools.simulate import closed_loop
+
+TANK = QuadrupleTank()
+PROC = TANK.discretize(5.0)
+CHI0 = np.array([39.58, 38.15])
+XI0 = TANK.steady_state(CHI0)
+# Section 4.2 tuning of SU and SI
+TUNING = dict(N=50, Q=np.diag([1, 1, 1e-6, 1e-6]), S=np.diag([10.0, 100.0]),
+              R=np.diag([1e3, 1e3]), QN=100 * np.eye(4))
+
+
+def tank_plant(fs1=0.0, fd1=0.0):
+    return hammerstein([valve(fs1, fd1, dt=5.0, name="V1"),
+                        valve(0.0, 0.0, dt=5.0, name="V2", offset=1)], PROC)
+
+
+def unaware(**kw):
+    return StictionUnawareMPC(PROC, x0=XI0, u0=CHI0, **TUNING, **kw)
+
+
+def inversion(fs=0.0, fd=0.0, **kw):
+    return StictionInversionMPC(PROC, CHI0, HeStiction([fs, 0.0], [fd, 0.0]),
+                                x0=XI0, u0=CHI0, **TUNING, **kw)
+
+
+@pytest.mark.parametrize("make", [unaware, inversion], ids=["SU-nonlinear", "SI-linear"])
+def test_offset_free_under_input_disturbance(make):
+    """Healthy valves, +5 % unmeasured disturbance on valve 1: no offset after settling."""
+    res = closed_loop(tank_plant(), make(), [12.0, 12.19], np.r_[CHI0, XI0], T=200,
+                      input_disturbance=[5.0, 0.0])
+    assert np.abs(res.y[:, 0] - 12.0).max() > 1e-2      # the disturbance did move y1
+    np.testing.assert_allclose(res.y[-10:], np.tile([12.0, 12.19], (10, 1)), atol=1e-3)
+    np.testing.assert_allclose(res.d_hat[-1], [5.0, 0.0], atol=1e-3)
+    assert all(s == "optimal" for s in res.status)
+
+
+@pytest.mark.parametrize("make", [unaware, lambda: inversion(6.0, 2.0)], ids=["SU", "SI"])
+def test_sticky_valve_keeps_oscillating(make):
+    """Valve 1 with fS = 6, fD = 2, M = 1.99: a sustained oscillation around the set point
+    (the paper's Figure 14; measured 1.3 cm peak-to-peak for SU, 0.5 cm for SI)."""
+    sp = np.vstack([np.tile([12.0, 12.19], (20, 1)), np.tile([13.0, 13.0], (280, 1))])
+    res = closed_loop(tank_plant(6.0, 2.0), make(), sp, np.r_[CHI0, XI0])
+    late = res.y[-80:, 0]                       # the last 400 s
+    assert np.ptp(late) > 0.2
+    assert abs(late.mean() - 13.0) < 0.5        # around the set point, not away from it
+    assert np.ptp(res.chi[-80:, 0]) > 1.0       # the valve keeps slipping
+
+
+def test_nonlinear_target_is_exact_equilibrium():
+    tgt = TargetOptimizer(UnawareModel(PROC), u_min=0.0, u_max=100.0)
+    d = np.array([1.5, -2.0])
+    x, u, info = tgt.solve([13.0, 12.5], d, guess=(XI0, CHI0))
+    assert info["residual"] < 1e-9
+    np.testing.assert_allclose(PROC.f(x, u + d), x, atol=1e-8)
+    np.testing.assert_allclose(PROC.h(x), [13.0, 12.5], atol=1e-8)
+
+
+def test_linear_target_and_unreachable_set_point():
+    model = LinearModel(PROC, CHI0)
+    tgt = TargetOptimizer(model, u_min=0.0, u_max=100.0)
+    x, u, info = tgt.solve([12.5, 12.5], np.zeros(2))
+    assert info["residual"] < 1e-8
+    np.testing.assert_allclose(model.C @ x, [12.5, 12.5], atol=1e-8)
+    # too high for the valves: closest feasible equilibrium, valves at the limit
+    x, u, info = tgt.solve([60.0, 60.0], np.zeros(2))
+    assert info["residual"] < 1e-8 and np.all(model.C @ x < 59.0)
+    assert np.max(u) == pytest.approx(100.0, abs=1e-5)
+    # brute force: no feasible equilibrium on a grid of inputs is closer to the set point
+    grid = np.linspace(0, 100, 101)
+    best = min(np.sum((model.C @ np.linalg.solve(np.eye(4) - model.A,
+                                                 model.B @ [a, b] + model.offset)
+                       - 60.0) ** 2) for a in grid for b in grid)
+    assert np.sum((model.C @ x - 60.0) ** 2) <= best + 1e-6
+
+
+def se_target(Rss=None, u_lo=0.0, u_hi=100.0):
+    law = HeStiction([6.0, 0.0], [2.0, 0.0])
+    model = EmbeddingModel(law, PROC)
+    eps = 1e-4
+    band = lambda x, u: [cp.abs(u[0] - x[0]) <= 6.0 - eps]   # valve 1 at rest (22)
+    return model, TargetOptimizer(model, Rss=Rss, u_min=u_lo, u_max=u_hi,
+                                  extra_constraints=band)
+
+
+def test_sticky_target_accepts_any_input_in_the_stick_band():
+    model, tgt = se_target()
+    z0 = np.r_[CHI0, XI0]
+    d = np.zeros(2)
+    x, u, info = tgt.solve([13.0, 13.0], d, guess=(z0, CHI0))
+    assert info["residual"] < 1e-8
+    np.testing.assert_allclose(model.C @ x, [13.0, 13.0], atol=1e-8)
+    chi_ss = x[0]
+    for offset in (-5.5, 0.0, 5.5):   # inputs anywhere in the band keep the valve at rest
+        _, tg = se_target(u_lo=[chi_ss + offset, 0.0], u_hi=[chi_ss + offset, 100.0])
+        x2, u2, info2 = tg.solve([13.0, 13.0], d, guess=(x, u))
+        assert info2["residual"] < 1e-8
+        assert u2[0] == pytest.approx(chi_ss + offset, abs=1e-6)
+        np.testing.assert_allclose(model.C @ x2, [13.0, 13.0], atol=1e-7)
+
+
+def all_problems():
+    model = LinearModel(PROC, CHI0)
+    yield TargetOptimizer(model).problem
+    yield TargetOptimizer(UnawareModel(PROC)).problem
+    yield se_target()[1].problem
+    yield DynamicOptimizer(model, 10, TUNING["Q"], TUNING["R"], TUNING["S"], TUNING["QN"],
+                           du_min=-15, du_max=15, y_min=0.0, y_max=20.0).problem
+    yield DynamicOptimizer(UnawareModel(PROC), 10, TUNING["Q"], TUNING["R"],
+                           TUNING["S"]).problem
+    yield DynamicOptimizer(EmbeddingModel(HeStiction(6.0, 2.0), PROC), 5,
+                           np.diag([1e3, 1e3, 1, 1, 1e-6, 1e-6]), Qs=np.diag([10, 100]),
+                           ltv=True).problem
+
+
+@pytest.mark.parametrize("problem", list(all_problems()))
+def test_problems_are_dpp_and_solve_without_warnings(problem):
+    assert problem.is_dpp()
+    for p in problem.parameters():
+        p.value = np.ones(p.shape) if "A" not in p.name() else np.eye(*p.shape[:1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")           # "not DPP" and friends fail the test
+        problem.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
+        CompiledQP(problem, "clarabel").solve()
+
+
+@pytest.mark.parametrize("solver", ["osqp", "clarabel"])
+def test_compiled_solve_equals_cvxpy(rng, solver):
+    model = LinearModel(PROC, CHI0)
+    dyn = DynamicOptimizer(model, 20, TUNING["Q"], TUNING["R"], TUNING["S"], TUNING["QN"],
+                           du_min=-15.0, du_max=15.0, solver=solver)
+    ref = CompiledQP(dyn.problem, "cvxpy", dict(solver=cp.CLARABEL))
+    for _ in range(3):
+        x0 = XI0 + rng.normal(0, 1, 4)
+        _, U, res = dyn.solve(x0, CHI0 + rng.normal(0, 5, 2), XI0 + 0.5, CHI0 + 2,
+                              model.B @ rng.normal(0, 2, 2) + model.offset)
+        obj = ref.solve().objective
+        np.testing.assert_allclose(U, dyn.U.value, atol=1e-12)
+        np.testing.assert_allclose(res.objective, obj, rtol=1e-5)
+
+
+def test_ekf_covariance_stays_symmetric_positive_definite(rng):
+    for model, x0 in [(LinearModel(PROC, CHI0), XI0), (UnawareModel(PROC), XI0),
+                      (EmbeddingModel(HeStiction([6.0, 0.0], [2.0, 0.0]), PROC),
+                       np.r_[CHI0, XI0])]:
+        ekf = EKF(model, x0, R=1e-9 * np.eye(2))     # tiny R: the hard case for P
+        u = CHI0.copy()
+        for k in range(10_000 if model.linear else 2_000):
+            ekf.correct(model.C @ ekf.x + rng.normal(0, 1e-3, 2))
+            u = np.clip(u + rng.normal(0, 1.0, 2), 20, 60)
+            ekf.predict(u)
+            if k % 500 == 0:
+                np.testing.assert_array_equal(ekf.P, ekf.P.T)
+                assert np.linalg.eigvalsh(ekf.P).min() > 0
+
+
+def test_undetectable_disturbance_model_is_refused():
+    sys = PROC and LinearModel(PROC, CHI0)
+    import control
+    one_output = LinearProcess(control.ss(sys.A, sys.B, [[1.0, 0, 0, 0]], 0, dt=5.0))
+    with pytest.raises(ValueError, match="detectable"):
+        StictionUnawareMPC(one_output, N=5, Q=np.eye(4), x0=XI0, u0=CHI0)
+
+
+@pytest.mark.parametrize("kwargs, word", [(dict(N=0), "N"), (dict(Q=np.eye(3)), "Q"),
+                                          (dict(S=-np.eye(2)), "S"),
+                                          (dict(u_min=50.0, u_max=10.0), "u_min")])
+def test_bad_controller_arguments(kwargs, word):
+    args = dict(TUNING, **kwargs)
+    with pytest.raises(ValueError, match=word):
+        StictionUnawareMPC(PROC, x0=XI0, u0=CHI0, **args)
+
+
+def test_inversion_requires_a_greater_than_two():
+    with pytest.raises(ValueError, match="a must be > 2"):
+        inversion(6.0, 2.0, a=2.0)
+
+
+def test_solver_failure_is_recorded_not_swallowed():
+    mpc = unaware(solver_opts=dict(max_iter=1))
+    u = mpc.step(XI0[:2], [13.0, 13.0])
+    assert mpc.last.status.startswith("failed")
+    np.testing.assert_allclose(u, CHI0)          # documented fallback: the shifted plan
+
+
+def test_jcl_by_hand():
+    y = np.array([[1.0, 2.0], [2.0, 2.0]])
+    sp = np.array([[1.0, 1.0], [1.0, 1.0]])
+    chi = np.array([[10.0, 5.0], [12.0, 5.0]])
+    chi_se = np.array([[10.0, 4.0], [10.0, 4.0]])
+    S_p, R_p = jcl_weights("SU", dict(S=np.diag([10.0, 100.0]), R=np.diag([1e3, 1e3])))
+    # errors 1 + 1 + 1 = 3; dchi: [2, 0] -> 10 * 4 = 40; deviation: 1e3 (1 + 4 + 1) = 6000
+    assert jcl(y, sp, chi, chi_se, S_p, R_p) == pytest.approx(6043.0)
+    S_se, R_se = jcl_weights("SE", dict(Qs=np.diag([10.0, 100.0]),
+                                        Q=np.diag([1e3, 1e3, 1, 1, 1e-6, 1e-6])))
+    np.testing.assert_array_equal(R_se, np.diag([1e3, 1e3]))
+    ptp, off = interval_stats(np.array([[0.0], [1.0], [0.5], [3.0]]),
+                              np.array([[0.0], [0.0], [3.0], [3.0]]), dt=1.0, window=2)
+    np.testing.assert_allclose(ptp, [[1.0], [2.5]])
+    np.testing.assert_allclose(off, [[1.0], [0.0]])
