@@ -210,3 +210,34 @@ def test_jcl_by_hand():
                               np.array([[0.0], [0.0], [3.0], [3.0]]), dt=1.0, window=2)
     np.testing.assert_allclose(ptp, [[1.0], [2.5]])
     np.testing.assert_allclose(off, [[1.0], [0.0]])
+
+
+def test_controller_as_python_control_block_matches_simulator():
+    """As a block the controller solves once per sample despite python-control's
+    repeated output evaluations: the interconnected loop equals closed_loop exactly."""
+    import control
+    kw = dict(TUNING, N=20)
+    make = lambda: StictionInversionMPC(PROC, CHI0, HeStiction([6.0, 0.0], [2.0, 0.0]),
+                                        x0=XI0, u0=CHI0, **kw)
+    T = 30
+    sp = np.tile([13.0, 13.0], (T, 1))
+    ref = closed_loop(tank_plant(6.0, 2.0), make(), sp, np.r_[CHI0, XI0])
+    mpc = make()
+    calls = []
+    step = mpc.step
+    mpc.step = lambda y, ysp: calls.append(1) or step(y, ysp)
+    block = mpc.to_iosys()
+    evals = []
+    outfcn = block.outfcn
+    block.outfcn = lambda t, x, u, p: evals.append(1) or outfcn(t, x, u, p)
+    loop = control.interconnect(
+        [tank_plant(6.0, 2.0), block],
+        connections=[["plant.u[0]", "mpc.u[0]"], ["plant.u[1]", "mpc.u[1]"],
+                     ["mpc.y[0]", "plant.y[0]"], ["mpc.y[1]", "plant.y[1]"]],
+        inplist=["mpc.y_sp[0]", "mpc.y_sp[1]"],
+        outlist=["plant.y[0]", "plant.y[1]", "plant.chi[0]", "plant.chi[1]",
+                 "mpc.u[0]", "mpc.u[1]"], dt=5.0)
+    io = control.input_output_response(loop, np.arange(T) * 5.0, sp.T, np.r_[CHI0, XI0])
+    np.testing.assert_array_equal(io.outputs[:2].T, ref.y)
+    np.testing.assert_array_equal(io.outputs[4:].T, ref.u)
+    assert len(calls) < 0.5 * len(evals)   # memoised: not one solve per output evaluation

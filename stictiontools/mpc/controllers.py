@@ -4,9 +4,11 @@ estimator (12)-(13) -> target (14)-(16) -> dynamic optimizer (17)-(19) -> [inver
 :class:`StictionUnawareMPC` uses model (10) on the nonlinear process (real-time
 iteration), :class:`StictionInversionMPC` the linear model (11) and the inverse (8).
 """
+import copy
 import time
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
 
 from .._checks import as_finite
@@ -135,6 +137,49 @@ class OffsetFreeMPC:
         self.last = StepInfo(x, d, x_ss, u_ss, v, u, status, time.perf_counter() - t0,
                              residual, self.plan)
         return u
+
+
+    _STATE = ("v_prev", "plan", "_guess", "last")
+
+    def _snapshot(self):
+        return (self.ekf.x.copy(), self.ekf.d.copy(), self.ekf.P.copy(),
+                {k: copy.copy(getattr(self, k)) for k in self._STATE})
+
+    def _restore(self, snap):
+        self.ekf.x, self.ekf.d, self.ekf.P = (a.copy() for a in snap[:3])
+        for k, v in snap[3].items():
+            setattr(self, k, v)
+
+    def to_iosys(self, name="mpc"):
+        """This controller as a discrete python-control block: inputs y and y_sp,
+        outputs u (its memory lives in the controller, not in python-control states).
+
+        python-control evaluates output functions several times per step while it
+        resolves an interconnection, with provisional inputs at first. The block solves
+        once per distinct (t, inputs): a repeated call returns the memoised u and the
+        controller state that went with it; new inputs at the same t restart from the
+        state before t.
+        """
+        p, m = self.model.p, self.model.m
+        memo = {"t": None, "seen": {}}
+
+        def output(t, x, inputs, params):
+            key = inputs.tobytes()
+            if memo["t"] != t:              # a new sample: start from the current state
+                memo["t"], memo["before"], memo["seen"] = t, self._snapshot(), {}
+            if key in memo["seen"]:         # same inputs again: the same answer and state
+                u, after = memo["seen"][key]
+                self._restore(after)
+                return u
+            self._restore(memo["before"])
+            u = self.step(inputs[:p], inputs[p:])
+            memo["seen"][key] = (u, self._snapshot())
+            return u
+
+        return control.nlsys(None, output, name=name, dt=self.model.dt,
+                             inputs=[f"y[{i}]" for i in range(p)]
+                             + [f"y_sp[{i}]" for i in range(p)],
+                             outputs=[f"u[{i}]" for i in range(m)])
 
 
 class StictionUnawareMPC(OffsetFreeMPC):
