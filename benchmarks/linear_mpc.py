@@ -70,11 +70,12 @@ def same_problem():
     lin = type("Lin", (), dict(linear=True, A=model.A, B=model.B, C=model.C, n=4, m=2,
                                p=2, offset=np.zeros(4)))()
     dyn = DynamicOptimizer(lin, N, Q, R, QN=QN + Q, u_min=lb, u_max=ub)
-    dyn.solve(x0, np.zeros(2), x_ss, u_ss, np.zeros(4))       # first solve: setup
+    dyn.dynamics.update(x0, np.zeros(2), None)
+    dyn.solve(x0, np.zeros(2), x_ss, u_ss)                    # first solve: setup
     times = []
     for _ in range(20):
         t0 = time.perf_counter()
-        _, U, res = dyn.solve(x0, np.zeros(2), x_ss, u_ss, np.zeros(4))
+        _, U, res = dyn.solve(x0, np.zeros(2), x_ss, u_ss)
         times.append(time.perf_counter() - t0)
     ours = float(np.median(times))
     # python-control's objective of its own plan, for the optimum comparison

@@ -144,8 +144,8 @@ def test_compiled_solve_equals_cvxpy(rng, solver):
     ref = CompiledQP(dyn.problem, "cvxpy", dict(solver=cp.CLARABEL))
     for _ in range(3):
         x0 = XI0 + rng.normal(0, 1, 4)
-        _, U, res = dyn.solve(x0, CHI0 + rng.normal(0, 5, 2), XI0 + 0.5, CHI0 + 2,
-                              model.B @ rng.normal(0, 2, 2) + model.offset)
+        dyn.dynamics.update(x0, rng.normal(0, 2, 2), None)
+        _, U, res = dyn.solve(x0, CHI0 + rng.normal(0, 5, 2), XI0 + 0.5, CHI0 + 2)
         obj = ref.solve().objective
         np.testing.assert_allclose(U, dyn.U.value, atol=1e-12)
         np.testing.assert_allclose(res.objective, obj, rtol=1e-5)

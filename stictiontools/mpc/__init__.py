@@ -8,4 +8,6 @@ from .models import UnawareModel, LinearModel, EmbeddingModel, check_detectabili
 from .estimator import EKF
 from .target import TargetOptimizer
 from .dynamic import DynamicOptimizer
-from .controllers import StictionUnawareMPC, StictionInversionMPC, OffsetFreeMPC
+from .controllers import (StictionUnawareMPC, StictionInversionMPC, StictionEmbeddingMPC,
+                          OffsetFreeMPC)
+from .hybrid import HybridValveDynamics, ModeBranchAndBound

@@ -84,32 +84,51 @@ class CompiledQP:
             raise ValueError("CompiledQP handles QPs only (zero and nonnegative cones)")
         self._vars = [(v, pp.var_id_to_col[v.id]) for v in problem.variables()
                       if v.id in pp.var_id_to_col]
-        # the theta layout: one column per parameter entry, as cvxpy orders them
         self._theta_index = [(p, pp.param_id_to_col[p.id]) for p in self.params]
         self.n_theta = pp.total_param_size
-        P, q0, d0, A, b0 = self._apply(np.zeros(self.n_theta))
-        self.P, self.A = sp.triu(sp.csc_matrix(P), format="csc"), sp.csc_matrix(A)
-        # (P, A) are affine in theta: equal at 0 and at two random points means constant
-        rng = np.random.default_rng(0)
-        self._fixed = True
-        for _ in range(2):
-            P1, _, _, A1, _ = self._apply(rng.standard_normal(self.n_theta))
-            if abs(sp.triu(sp.csc_matrix(P1)) - self.P).max() > 0 or \
-                    abs(sp.csc_matrix(A1) - self.A).max() > 0:
-                self._fixed = False
+        n = self.nx = pp.x.size
+        # cvxpy's tensors map theta1 = [theta; 1] to the data, column-major:
+        # q tensor -> [q; d], A tensor -> [A | b] (rows x (n + 1)), P tensor -> P (n x n)
+        Tq = sp.csr_matrix(pp.q)
+        self._Tq = Tq
+        TA = sp.csr_matrix(pp.A)
+        rows = TA.shape[0] // (n + 1)
+        self.n_rows = rows
+        self._Tb = TA[rows * n:]
+        self._A_shape = (rows, n)
+        self._A_pat, self._TA = self._pattern(TA[:rows * n], rows, n)
+        TP = sp.csr_matrix(pp.P) if pp.P is not None else sp.csr_matrix((n * n, self.n_theta + 1))
+        self._P_pat, self._TP = self._pattern(TP, n, n, upper=True)
+        self._fixed = self._TA[:, :-1].nnz == 0 and self._TP[:, :-1].nnz == 0
         if solver == "auto":
             self.solver = "osqp" if self._fixed else "clarabel"
-        if self._fixed:
-            # exact affine maps theta -> (q, d, b): DPP makes the data affine in theta
-            cols = []
-            for i in range(self.n_theta):
-                e = np.zeros(self.n_theta)
-                e[i] = 1.0
-                _, q, d, _, b = self._apply(e)
-                cols.append(np.concatenate([q - q0, [d - d0], b - b0]))
-            self._J = np.column_stack(cols) if cols else np.zeros((len(q0) + 1 + len(b0), 0))
-            self._c0 = np.concatenate([q0, [d0], b0])
-        self.nx = self.A.shape[1]
+        self._check_against_cvxpy()
+
+    @staticmethod
+    def _pattern(T, nrows, ncols, upper=False):
+        """CSC pattern of the entries the tensor can make nonzero, and the tensor rows
+        that give their values in CSC order (upper triangle only for P)."""
+        flat = np.flatnonzero(T.getnnz(axis=1))
+        r, c = flat % nrows, flat // nrows
+        if upper:
+            keep = r <= c
+            flat, r, c = flat[keep], r[keep], c[keep]
+            # P is symmetric: the upper entry carries the sum of both triangles' terms
+        order = np.lexsort((r, c))
+        flat, r, c = flat[order], r[order], c[order]
+        pattern = sp.csc_matrix((np.ones(len(flat)), (r, c)), shape=(nrows, ncols))
+        pattern.sort_indices()
+        return pattern, T[flat]
+
+    def _check_against_cvxpy(self):
+        th = np.random.default_rng(0).standard_normal(self.n_theta)
+        P, A, q, d, b = self._data(th)
+        Pr, qr, dr, Ar, br = self._apply(th)
+        Pr = sp.triu(sp.csc_matrix(Pr))
+        ok = (np.allclose(q, qr) and np.isclose(d, dr) and np.allclose(b, br)
+              and abs(A - sp.csc_matrix(Ar)).max() < 1e-9 and abs(P - Pr).max() < 1e-9)
+        if not ok:
+            raise RuntimeError("CompiledQP: cvxpy's tensor layout is not the expected one")
 
     def _apply(self, theta):
         values = {p.id: theta[c:c + p.size].reshape(p.shape, order="F")
@@ -123,14 +142,14 @@ class CompiledQP:
             th[c:c + p.size] = np.asarray(p.value, float).ravel(order="F")
         return th
 
-    def _data(self):
-        th = self._theta()
-        if self._fixed:
-            v = self._c0 + self._J @ th
-            n = self.nx
-            return None, None, v[:n], v[n], v[n + 1:]
-        P, q, d, A, b = self._apply(th)
-        return sp.triu(sp.csc_matrix(P), format="csc"), sp.csc_matrix(A), q, d, b
+    def _data(self, theta=None):
+        th1 = np.append(self._theta() if theta is None else theta, 1.0)
+        qd = self._Tq @ th1
+        A = self._A_pat.copy()
+        A.data = self._TA @ th1
+        P = self._P_pat.copy()
+        P.data = self._TP @ th1
+        return P, A, qd[:-1], float(qd[-1]), self._Tb @ th1
 
     def solve(self):
         """Solve with the current Parameter values; returns a :class:`QPResult`.
@@ -157,8 +176,7 @@ class CompiledQP:
                             else self._solve_clarabel)(P, A, q, b)
         for v, c in self._vars:
             v.value = x[c:c + v.size].reshape(v.shape, order="F")
-        Pu = self.P if P is None else P
-        obj = float(0.5 * x @ (Pu @ x + Pu.T @ x - Pu.diagonal() * x) + q @ x + d)
+        obj = float(0.5 * x @ (P @ x + P.T @ x - P.diagonal() * x) + q @ x + d)
         return QPResult(_STATUS[status], obj, time.perf_counter() - t0, iters, status)
 
     def _solve_osqp(self, P, A, q, b):
@@ -171,12 +189,14 @@ class CompiledQP:
             opts = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True,
                         max_iter=20000)
             opts.update(self.opts)
-            self._solver_obj.setup(self.P if P is None else P, q,
-                                   self.A if A is None else A, lo, up, **opts)
+            self._solver_obj.setup(P, q, A, lo, up, **opts)
+            self._last_mats = (P.data, A.data)
         else:
             kw = dict(q=q, l=lo, u=up)
-            if P is not None:
-                kw.update(Px=P.data, Ax=A.data)
+            if not self._fixed and not (np.array_equal(P.data, self._last_mats[0])
+                                        and np.array_equal(A.data, self._last_mats[1])):
+                kw.update(Px=P.data, Ax=A.data)      # same pattern, new values
+                self._last_mats = (P.data, A.data)
             self._solver_obj.update(**kw)
         res = self._solver_obj.solve(raise_error=False)
         status = res.info.status
@@ -189,8 +209,7 @@ class CompiledQP:
         ne = self.n_eq
         cones = [clarabel.ZeroConeT(ne), clarabel.NonnegativeConeT(len(b) - ne)]
         cones = [c for c, k in zip(cones, (ne, len(b) - ne)) if k]
-        Pm = self.P if P is None else P
-        Am = -(self.A if A is None else A)
+        Pm, Am = P, -A
         if self._solver_obj is None:
             settings = clarabel.DefaultSettings()
             settings.verbose = False
@@ -198,7 +217,7 @@ class CompiledQP:
                 setattr(settings, k, v)
             self._solver_obj = clarabel.DefaultSolver(Pm, q, sp.csc_matrix(Am), b, cones,
                                                       settings)
-        elif P is None:
+        elif self._fixed:
             self._solver_obj.update(q=q, b=b)
         else:
             self._solver_obj.update(P=Pm, q=q, A=sp.csc_matrix(Am), b=b)

@@ -19,7 +19,8 @@ from .estimator import EKF
 from .models import LinearModel, UnawareModel
 from .target import TargetOptimizer
 
-__all__ = ["OffsetFreeMPC", "StictionUnawareMPC", "StictionInversionMPC", "StepInfo"]
+__all__ = ["OffsetFreeMPC", "StictionUnawareMPC", "StictionInversionMPC",
+           "StictionEmbeddingMPC", "StepInfo"]
 
 
 @dataclass
@@ -36,6 +37,8 @@ class StepInfo:
     solve_time: float             #: estimator + target + dynamic optimizer [s]
     target_residual: float
     plan: np.ndarray = field(repr=False)
+    valve_mismatch: float = 0.0   #: SE: |planned chi - valve law on the plan|, max
+    nodes: int = 0                #: SE: branch-and-bound nodes (0 for a plain QP)
 
 
 class OffsetFreeMPC:
@@ -64,7 +67,8 @@ class OffsetFreeMPC:
     def __init__(self, model, N, Q, x0, u0, R=None, S=None, QN=None, Qs=None,
                  Qss=None, Rss=None, u_min=0.0, u_max=100.0, du_min=None, du_max=None,
                  y_min=None, y_max=None, ekf_Q=None, ekf_R=None, ekf_P0=None,
-                 solver="auto", solver_opts=None, target_constraints=None):
+                 solver="auto", solver_opts=None, target_constraints=None,
+                 _dynamics=None, _target_model=None, _tail=None):
         self.model = model
         x0 = as_finite("x0", x0, shape=(model.n,))
         u0 = as_finite("u0", u0, shape=(model.m,))
@@ -72,13 +76,15 @@ class OffsetFreeMPC:
         n = model.n
         QN = 100.0 * np.eye(n) if QN is None else QN
         self.ekf = EKF(model, x0, Q=ekf_Q, R=ekf_R, P0=ekf_P0)
-        self.target = TargetOptimizer(model, Qss, Rss, u_min=u_min, u_max=u_max,
+        self.target = TargetOptimizer(_target_model or model, Qss, Rss, u_min=u_min,
+                                      u_max=u_max,
                                       y_min=y_min, y_max=y_max, solver=solver,
                                       solver_opts=solver_opts,
                                       extra_constraints=target_constraints)
         self.dynamic = DynamicOptimizer(model, N, Q, R, S, QN, Qs, u_min=u_min,
                                         u_max=u_max, du_min=du_min, du_max=du_max,
-                                        y_min=y_min, y_max=y_max, solver=solver,
+                                        y_min=y_min, y_max=y_max, dynamics=_dynamics,
+                                        tail=_tail, solver=solver,
                                         solver_opts=solver_opts)
         self.N = self.dynamic.N
         self.reset(x0, u0)
@@ -95,16 +101,11 @@ class OffsetFreeMPC:
         """Controller output from the optimizer's first move (identity here)."""
         return v
 
-    def _linearize_along_plan(self, x, d):
-        m = self.model
-        U = np.vstack([self.plan[1:], self.plan[-1:]])
-        A, B, c = [], [], []
-        for i in range(self.N):
-            Fx, Fu, _ = m.jacobians(x, U[i], d)
-            x_next = m.f(x, U[i], d)
-            A.append(Fx), B.append(Fu), c.append(x_next - Fx @ x - Fu @ U[i])
-            x = x_next
-        self.dynamic.set_linearization(A, B, c)
+    def _optimize(self, x, d, x_ss, u_ss):
+        """Dynamic optimizer (17)-(19): the new plan and its status."""
+        self.dynamic.dynamics.update(x, d, self.plan)
+        _, U, res = self.dynamic.solve(x, self.v_prev, x_ss, u_ss)
+        return U, res.status
 
     def step(self, y, y_sp):
         """One sample: measurement `y`, set point `y_sp` -> controller output u_k.
@@ -113,19 +114,13 @@ class OffsetFreeMPC:
         and the failure is recorded in ``self.last.status``.
         """
         t0 = time.perf_counter()
-        m = self.model
         x, d = self.ekf.correct(np.asarray(y, float))
-        status, residual = "optimal", np.nan
+        residual = np.nan
         try:
             x_ss, u_ss, tinfo = self.target.solve(y_sp, d, guess=self._guess)
             residual = tinfo["residual"]
             self._guess = (x_ss, u_ss)
-            if self.dynamic.ltv:
-                self._linearize_along_plan(x, d)
-            c = None if self.dynamic.ltv else m.B @ d + m.offset
-            _, U, res = self.dynamic.solve(x, self.v_prev, x_ss, u_ss, c)
-            status = res.status
-            self.plan = U
+            self.plan, status = self._optimize(x, d, x_ss, u_ss)
         except SolverError as exc:
             x_ss, u_ss = self._guess
             status = f"failed: {exc}"
@@ -135,8 +130,11 @@ class OffsetFreeMPC:
         self.ekf.predict(v)
         self.v_prev = v
         self.last = StepInfo(x, d, x_ss, u_ss, v, u, status, time.perf_counter() - t0,
-                             residual, self.plan)
+                             residual, self.plan, **self._extra_info())
         return u
+
+    def _extra_info(self):
+        return {}
 
 
     _STATE = ("v_prev", "plan", "_guess", "last")
@@ -248,3 +246,208 @@ class StictionInversionMPC(OffsetFreeMPC):
     def _output(self, v):
         u = self.valve.inverse(v, self.v_prev, method=self.inverse)
         return np.where(np.isnan(u), v, u)
+
+
+class StictionEmbeddingMPC(OffsetFreeMPC):
+    """Stiction-embedding MPC: model (9), valves inside the prediction, as a MIQP.
+
+    The valve modes of (5) are binaries (:mod:`.hybrid`), so the dynamic optimizer is a
+    mixed-integer QP solved to global optimality, the alternative to the paper's NLP.
+    The target is (22): the valve at rest, |u_ss - chi_ss| <= fS. Every plan is
+    re-simulated through the valve law and the largest mismatch with the planned
+    positions is reported in ``last.valve_mismatch`` (never hidden).
+
+    Parameters
+    ----------
+    process : DiscreteProcess
+        Nonlinear (re-linearized along the previous plan each sample) or linear.
+    valve : HeStiction
+        The controller's valve model (fS_hat, fD_hat, M); healthy valves get no binaries.
+    N : int
+    Q : array_like (m + n, m + n)
+        Weight on z = [chi, xi]; heavy on the valve positions (Section 3.2).
+    x0, u0 : array_like
+        Initial estimate of z = [chi_{-1}, xi_0] and previous input.
+    Nb : int, optional
+        Switching horizon (binaries in the first Nb steps, valve held stuck after).
+        Default min(N, 5), by measurement on the tank (README): Nb = 3, 5 and 10 gave
+        the same closed loop; the worst sample took 0.14, 0.37 and 2.8 s.
+    cost : {"revised", "standard"}, default "revised"
+        "revised" is (25): R = S = 0 and Q_s on the valve-position rate; "standard" is
+        (19) with the given R and S.
+    Qs : array_like (m, m), optional
+        Weight of (25).
+    a : float, default 2.5
+        Delta u bounds -/+ a fS on the sticky valves (a > 2).
+    warm_start : {None, "four_move", "optimization"}, default None
+        Seed of the search: the previous plan (always) and, at a new target, the
+        four-move sequence (23)/(24) or the solution of (20)-(21).
+    pure_warm_start : bool, default False
+        Bypass the dynamic optimizer: apply the warm-start sequence open loop at each
+        new valve target (scenario 2 of Figure 12).
+    miqp : {"bnb", "scip"}, default "bnb"
+        Our branch and bound over the modes on the compiled convex-hull relaxation
+        (Clarabel nodes), or SCIP through cvxpy (open-source reference).
+    time_limit : float, default 4.0
+        Seconds per solve, below the sample time; the best incumbent (checked through
+        the valve law) is used when it is reached, and the status says so.
+    valve_tail : float, default 1e6
+        Exact penalty on |chi_N - chi_ss| of the sticky valves. A valve at rest off
+        its target stays there for ever, a cost no finite horizon sees: without it the
+        global optimum keeps small offsets that would take two slips to remove (the
+        paper's explanation of its scenario 1). 0 gives the paper's V_f alone.
+    """
+
+    def __init__(self, process, valve, N, Q, x0, u0, Nb=None, cost="revised", Qs=None,
+                 a=2.5, warm_start=None, pure_warm_start=False, miqp="bnb",
+                 time_limit=4.0, valve_tail=1e6, **kwargs):
+        import cvxpy as cp
+
+        from .hybrid import EPS, HybridValveDynamics, ModeBranchAndBound
+        from .models import EmbeddingModel
+
+        if not a > 2:
+            raise ValueError(f"a must be > 2 (got {a!r})")
+        if cost not in ("revised", "standard"):
+            raise ValueError(f"cost must be 'revised' or 'standard' (got {cost!r})")
+        if warm_start not in (None, "four_move", "optimization"):
+            raise ValueError(f"warm_start must be None, 'four_move' or 'optimization' "
+                             f"(got {warm_start!r})")
+        if miqp not in ("bnb", "scip"):
+            raise ValueError(f"miqp must be 'bnb' or 'scip' (got {miqp!r})")
+        model = EmbeddingModel(valve, process)
+        m = model.m
+        fs = np.broadcast_to(valve.fs, (m,)).astype(float)
+        sticky = np.flatnonzero(fs > 0)
+        self.valve, self.a, self.warm_start = valve, a, warm_start
+        self.pure = pure_warm_start
+        self.sticky = sticky
+        if cost == "revised":
+            kwargs["R"], kwargs["S"] = None, None
+            if Qs is None:
+                raise ValueError("the revised cost (25) needs Qs")
+        else:
+            Qs = None
+        band = np.where(fs > 0, a * fs, np.inf)
+        kwargs.setdefault("du_min", -band)
+        kwargs.setdefault("du_max", band)
+
+        def at_rest(x, u):          # (22): the sticky valves do not move at the target
+            return [cp.abs(u[sticky] - x[sticky]) <= fs[sticky] - EPS] if len(sticky) else []
+
+        self._Nb = min(N, 5) if Nb is None else Nb
+        relaxed = miqp == "bnb"
+        self._dyn = HybridValveDynamics(model, N, self._Nb, relaxed=relaxed)
+        opts = kwargs.pop("solver_opts", None)
+        if miqp == "scip":
+            kwargs["solver"] = "cvxpy"
+            kwargs["solver_opts"] = dict(solver=cp.SCIP,
+                                         scip_params={"limits/time": time_limit},
+                                         **(opts or {}))
+        else:
+            kwargs["solver_opts"] = opts
+            kwargs.setdefault("solver", "clarabel")
+        self._model_at_rest = _AtRest(model)
+        super().__init__(model, N, Q, x0, u0, Qs=Qs, target_constraints=at_rest,
+                         _dynamics=self._dyn, _target_model=self._model_at_rest,
+                         _tail=(sticky, valve_tail), **kwargs)
+        slip = None
+        if Qs is not None and len(sticky):
+            Qs_ = np.asarray(Qs, float)
+            if np.allclose(Qs_, np.diag(np.diag(Qs_))):
+                # the least valve move of a slip, M (fS + eps - fD), priced by Q_s
+                fd = np.broadcast_to(valve.fd, (m,))[sticky]
+                M = np.broadcast_to(valve.M, (m,))[sticky]
+                slip = np.diag(Qs_)[sticky] * (M * (fs[sticky] + EPS - fd)) ** 2
+        self.bnb = ModeBranchAndBound(self.dynamic, time_limit, slip) if relaxed else None
+
+    def reset(self, x0, u0, d0=None):
+        super().reset(x0, u0, d0)
+        self._ws = None            # (target chi_ss, sequence, index) of the warm start
+        self._mismatch, self._nodes = 0.0, 0
+
+    def _warm_sequence(self, x, x_ss, u_ss):
+        """Warm-start plan (N, m): four moves on the sticky valves, u_ss elsewhere."""
+        from .warmstart import four_move_sequence, optimal_four_moves
+
+        law, m = self.valve, self.model.m
+        U = np.tile(np.asarray(u_ss, float), (self.N, 1))
+        for j in self.sticky:
+            fs, fd, M = (float(np.broadcast_to(v, (m,))[j]) for v in (law.fs, law.fd, law.M))
+            if self.warm_start == "optimization":
+                seq = optimal_four_moves(x[j], x_ss[j], fs, fd, M)
+                U[:4, j], U[4:, j] = seq, seq[-1]
+            else:
+                U[:, j] = four_move_sequence(self.v_prev[j], x[j], x_ss[j], fs, fd, M,
+                                             self.a, self.N)
+        return np.clip(U, *law.limits)
+
+    def _new_target(self, x_ss):
+        return self._ws is None or np.abs(self._ws[0] - x_ss[self.sticky]).max() > 0.05
+
+    def _optimize(self, x, d, x_ss, u_ss):
+        from .warmstart import plan_modes
+
+        law, m = self.valve, self.model.m
+        if self.pure:               # scenario 2: the warm start alone, open loop
+            if self._new_target(x_ss):
+                self._ws = (x_ss[self.sticky].copy(),
+                            self._warm_sequence(x, x_ss, u_ss), 0)
+            tgt, seq, i = self._ws
+            self._ws = (tgt, seq, i + 1)
+            U = seq[min(i, len(seq) - 1):]
+            return np.vstack([U, np.tile(U[-1], (self.N - len(U), 1))]), "warm_start"
+        self._dyn.update(x, d, self.plan)
+        seeds = [np.vstack([self.plan[1:], self.plan[-1:]])]
+        if self.warm_start is not None and self._new_target(x_ss):
+            self._ws = (x_ss[self.sticky].copy(), None, 0)
+            seeds.insert(0, self._warm_sequence(x, x_ss, u_ss))
+        if self.bnb is not None:
+            seed = None
+            for U in seeds:            # the first seed whose modes fit the window
+                modes = plan_modes(law, x[:m], U)[:, self.sticky]
+                if np.all(modes[self._Nb:] == 0):
+                    seed = {(i, j): modes[i, j] for i in range(self._Nb)
+                            for j in range(len(self.sticky))}
+                    break
+            X, U, _, info = self.bnb.solve(x, self.v_prev, x_ss, u_ss, seed)
+            if X is None:
+                raise SolverError("branch and bound: no feasible plan")
+            status, self._nodes = info["status"], info["nodes"]
+        else:
+            X, U, res = self.dynamic.solve(x, self.v_prev, x_ss, u_ss)
+            status, self._nodes = res.status, 0
+        # the plan must be what the valve law does with it
+        chi = law.simulate(U, x[:m]) if m > 1 else law.simulate(U[:, 0], x[0])[:, None]
+        self._mismatch = float(np.abs(chi - X[1:, :m]).max())
+        return U, status
+
+    def _extra_info(self):
+        return dict(valve_mismatch=self._mismatch, nodes=self._nodes)
+
+
+class _AtRest:
+    """Model (9) at a valve equilibrium, for the target (22): sticky valves at rest
+    (chi+ = chi, the band constraint keeps |u - chi| <= fS), healthy ones at chi = u."""
+
+    linear = False
+
+    def __init__(self, model):
+        self.model = model
+        self.n, self.m, self.p, self.nd, self.C = model.n, model.m, model.p, model.nd, model.C
+        self.healthy = np.broadcast_to(model.valve.healthy, (model.m,))
+
+    def _chi(self, x, u):
+        return np.where(self.healthy, u, x[:self.m])
+
+    def f(self, x, u, d):
+        chi = self._chi(x, u)
+        return np.concatenate([chi, self.model.process.f(x[self.m:], chi + d)])
+
+    def jacobians(self, x, u, d):
+        m, proc = self.m, self.model.process
+        h = self.healthy.astype(float)
+        A, B = proc.jacobians(x[m:], self._chi(x, u) + d)
+        Fx = np.block([[np.diag(1 - h), np.zeros((m, proc.n))], [B * (1 - h), A]])
+        Fu = np.vstack([np.diag(h), B * h])
+        return Fx, Fu, np.vstack([np.zeros((m, m)), B])

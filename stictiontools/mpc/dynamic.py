@@ -12,7 +12,48 @@ from .._checks import as_int
 from ._qp import bounds, box, factor
 from .compiled import CompiledQP
 
-__all__ = ["DynamicOptimizer"]
+__all__ = ["DynamicOptimizer", "AffineDynamics"]
+
+
+class AffineDynamics:
+    """x_{i+1} = A_i x_i + B_i u_i + c_i as constraints of the dynamic QP.
+
+    Time-invariant (the linear model's constant A, B; Parameter c = B d + offset) or,
+    with ``ltv``, per-step Parameters re-linearized along the previous plan.
+    """
+
+    def __init__(self, model, N, ltv):
+        self.model, self.N, self.ltv = model, N, ltv
+        n, m = model.n, model.m
+        if ltv:
+            self.A = [cp.Parameter((n, n), name=f"A{i}") for i in range(N)]
+            self.B = [cp.Parameter((n, m), name=f"B{i}") for i in range(N)]
+            self.c = [cp.Parameter(n, name=f"c{i}") for i in range(N)]
+        else:
+            self.c = cp.Parameter(n, name="c")
+
+    def constraints(self, X, U):
+        N, n = self.N, self.model.n
+        if self.ltv:
+            return [X[i + 1] == self.A[i] @ X[i] + self.B[i] @ U[i] + self.c[i]
+                    for i in range(N)]
+        return [X[1:].T == self.model.A @ X[:-1].T + self.model.B @ U.T
+                + cp.reshape(self.c, (n, 1), order="F") @ np.ones((1, N))]
+
+    def update(self, x, d, plan):
+        """Set the Parameters for estimate x, disturbance d and the previous plan
+        (shifted by one sample: the real-time-iteration linearization point)."""
+        m = self.model
+        if not self.ltv:
+            self.c.value = m.B @ d + m.offset
+            return
+        U = np.vstack([plan[1:], plan[-1:]])
+        for i in range(self.N):
+            Fx, Fu, _ = m.jacobians(x, U[i], d)
+            x_next = m.f(x, U[i], d)
+            self.A[i].value, self.B[i].value = Fx, Fu
+            self.c[i].value = x_next - Fx @ x - Fu @ U[i]
+            x = x_next
 
 
 class DynamicOptimizer:
@@ -36,16 +77,25 @@ class DynamicOptimizer:
     u_min, u_max, du_min, du_max, y_min, y_max : array_like, optional
     ltv : bool, optional
         Per-step Parameters (A_i, B_i, c_i); default: True for nonlinear models.
+    tail : (indices, rho), optional
+        Exact penalty rho |x_N[i] - x_ss[i]|_1 on some terminal states: the SE-MPC's
+        sticky valve positions, whose offset at rest would last forever.
+    dynamics : object, optional
+        Builder of the model constraints with ``constraints(X, U)`` and
+        ``update(x, d, plan)``; default :class:`AffineDynamics` (the hybrid valve
+        model of :mod:`.hybrid` is the other one).
     solver, solver_opts : see :class:`~stictiontools.mpc.compiled.CompiledQP`.
     """
 
     def __init__(self, model, N, Q, R=None, S=None, QN=None, Qs=None, u_min=None,
                  u_max=None, du_min=None, du_max=None, y_min=None, y_max=None,
-                 rho_y=1e4, ltv=None, solver="auto", solver_opts=None):
+                 rho_y=1e4, ltv=None, dynamics=None, tail=None, solver="auto",
+                 solver_opts=None):
         self.model = model
         n, m = model.n, model.m
         self.N = N = as_int("N", N, 1)
-        self.ltv = (not model.linear) if ltv is None else bool(ltv)
+        ltv = (not model.linear) if ltv is None else bool(ltv)
+        self.dynamics = AffineDynamics(model, N, ltv) if dynamics is None else dynamics
         Lq = factor("Q", Q, n)
         Lr = factor("R", np.zeros((m, m)) if R is None else R, m)
         Ls = factor("S", np.zeros((m, m)) if S is None else S, m)
@@ -56,16 +106,7 @@ class DynamicOptimizer:
         self.u_prev = cp.Parameter(m, name="u_prev")
         self.x_ss = cp.Parameter(n, name="x_ss")
         self.u_ss = cp.Parameter(m, name="u_ss")
-        if self.ltv:
-            self.A = [cp.Parameter((n, n), name=f"A{i}") for i in range(N)]
-            self.B = [cp.Parameter((n, m), name=f"B{i}") for i in range(N)]
-            self.c = [cp.Parameter(n, name=f"c{i}") for i in range(N)]
-            dyn = [X[i + 1] == self.A[i] @ X[i] + self.B[i] @ U[i] + self.c[i]
-                   for i in range(N)]
-        else:
-            self.c = cp.Parameter(n, name="c")
-            dyn = [X[1:].T == model.A @ X[:-1].T + model.B @ U.T
-                   + cp.reshape(self.c, (n, 1), order="F") @ np.ones((1, N))]
+        dyn = self.dynamics.constraints(X, U)
         ones = np.ones((N, 1))
         dU = U - cp.vstack([cp.reshape(self.u_prev, (1, m), order="F"), U[:-1]])
         xs_row = ones @ cp.reshape(self.x_ss, (1, n), order="F")
@@ -77,6 +118,9 @@ class DynamicOptimizer:
             cost += cp.sum_squares(dU @ Ls.T)
         if Ln.shape[0]:
             cost += cp.sum_squares(Ln @ (X[N] - self.x_ss))
+        if tail is not None and len(tail[0]) and tail[1] > 0:
+            idx = np.asarray(tail[0])
+            cost += tail[1] * cp.sum(cp.abs(X[N, idx] - self.x_ss[idx]))
         if Qs is not None:
             Lqs = factor("Qs", Qs, m)
             cost += cp.sum_squares((X[1:, :m] - X[:-1, :m]) @ Lqs.T)
@@ -97,13 +141,8 @@ class DynamicOptimizer:
         self.problem = cp.Problem(cp.Minimize(cost), cons)
         self.qp = CompiledQP(self.problem, solver, solver_opts)
 
-    def set_linearization(self, A, B, c):
-        """Per-step model for the LTV form: lists (or arrays) of N matrices/vectors."""
-        for i in range(self.N):
-            self.A[i].value, self.B[i].value, self.c[i].value = A[i], B[i], c[i]
-
-    def solve(self, x0, u_prev, x_ss, u_ss, c=None):
-        """Optimal plan from x0; for the linear form `c` is the affine term B d + offset.
+    def solve(self, x0, u_prev, x_ss, u_ss):
+        """Optimal plan from x0 (call ``dynamics.update`` first).
 
         Returns
         -------
@@ -113,7 +152,5 @@ class DynamicOptimizer:
         self.u_prev.value = np.asarray(u_prev, float)
         self.x_ss.value = np.asarray(x_ss, float)
         self.u_ss.value = np.asarray(u_ss, float)
-        if not self.ltv:
-            self.c.value = np.asarray(c, float)
         res = self.qp.solve()
         return self.X.value.copy(), self.U.value.copy(), res

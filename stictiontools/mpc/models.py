@@ -102,6 +102,14 @@ class EmbeddingModel(_Model):
         self.C = np.hstack([np.zeros((process.p, m)), process.C])
         self.dt = process.dt
 
+    def check(self, x, u):
+        """Detectability of the process part with B_d = B. The valve positions are
+        not separately detectable from d while stuck (they enter the process the same
+        way); they are estimated through the mode-aware Jacobians of the EKF, as the
+        paper does, and are stable (eigenvalue 1 - M) while slipping."""
+        A, B = self.process.jacobians(x[self.m:], x[:self.m])
+        check_detectability(A, B, self.process.C)
+
     def f(self, x, u, d):
         m = self.m
         chi = self.valve.step(x[:m], u)

@@ -1,0 +1,88 @@
+"""Per-sample time of the stiction-embedding MPC (median, p95, max) per MIQP solver.
+
+Quadruple tank (valve 1 sticky, fS = 6, fD = 2; N = 50, Ts = 5, Section 4.2 tuning,
+revised cost (25), four-move warm start) and the SISO plant of Section 3.3 (N = 30),
+closed loop over set-point steps, for our branch and bound and for SCIP via cvxpy,
+with several switching horizons Nb. HiGHS, CBC, GLPK_MI and SciPy's MILP cannot take
+the quadratic objective (MILP only) and are not reachable for this problem.
+
+Run: python benchmarks/se_mpc.py [--json] [--samples 100] [--solvers bnb scip] [--Nb 3 5 10]
+"""
+import argparse
+import json
+
+import numpy as np
+
+from stictiontools import HeStiction, QuadrupleTank, hammerstein, third_order_plant, valve
+from stictiontools.metrics import interval_stats
+from stictiontools.mpc import StictionEmbeddingMPC
+from stictiontools.simulate import closed_loop
+
+
+def tank_case(solver, Nb, L):
+    tank = QuadrupleTank()
+    proc = tank.discretize(5.0)
+    chi0 = np.array([39.58, 38.15])
+    xi0 = tank.steady_state(chi0)
+    plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
+                         valve(0.0, 0.0, dt=5.0, name="V2", offset=1)], proc)
+    sp = np.vstack([np.tile([12.0, 12.19], (20, 1)), np.tile([13.0, 13.0], (L, 1)),
+                    np.tile([12.0, 12.19], (L, 1))])
+    se = StictionEmbeddingMPC(proc, HeStiction([6.0, 0.0], [2.0, 0.0]), N=50,
+                              Q=np.diag([1e3, 1e3, 1, 1, 1e-6, 1e-6]),
+                              Qs=np.diag([10.0, 100.0]), QN=100 * np.eye(6),
+                              x0=np.r_[chi0, xi0], u0=chi0, Nb=Nb, miqp=solver,
+                              warm_start="four_move")
+    return closed_loop(plant, se, sp, np.r_[chi0, xi0]), 5.0
+
+
+def siso_case(solver, Nb, L):
+    P = third_order_plant()
+    xi = lambda c: np.linalg.solve(np.eye(3) - P.A, P.B[:, 0] * c)
+    Qxi = P.C.T @ P.C + 1e-6 * np.eye(3)
+    Q = np.block([[np.eye(1), np.zeros((1, 3))], [np.zeros((3, 1)), Qxi]])
+    z0 = np.r_[50.0, xi(50.0)]
+    sp = np.r_[np.full(10, 50.0), np.full(L, 60.0), np.full(L, 55.0)][:, None]
+    se = StictionEmbeddingMPC(P, HeStiction(5.0, 2.0), N=30, Q=Q, QN=100 * Q,
+                              Qs=np.eye(1), x0=z0, u0=[50.0], Nb=Nb, miqp=solver,
+                              warm_start="four_move")
+    return closed_loop(hammerstein(valve(5.0, 2.0, dt=1.0, name="V"), P), se, sp, z0), 1.0
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--samples", type=int, default=100, help="samples per set point")
+    ap.add_argument("--solvers", nargs="+", default=["bnb", "scip"])
+    ap.add_argument("--Nb", type=int, nargs="+", default=[3, 5, 10])
+    ap.add_argument("--cases", nargs="+", default=["tank", "siso"])
+    args = ap.parse_args()
+    rows = []
+    for case in args.cases:
+        for solver in args.solvers:
+            for Nb in args.Nb:
+                res, dt = (tank_case if case == "tank" else siso_case)(solver, Nb,
+                                                                       args.samples)
+                t = res.solve_time[1:]
+                ptp, off = interval_stats(res.y, res.y_sp, dt, window=40 * dt)
+                rows.append(dict(case=case, solver=solver, Nb=Nb, N=50 if case == "tank" else 30,
+                                 median_s=float(np.median(t)),
+                                 p95_s=float(np.percentile(t, 95)), max_s=float(t.max()),
+                                 max_final_offset=float(off[1:].max()),
+                                 statuses=sorted(set(res.status))))
+                if not args.json:
+                    r = rows[-1]
+                    print(f"{case:5s} {solver:5s} Nb={Nb:2d}  median {r['median_s'] * 1e3:7.1f} ms"
+                          f"  p95 {r['p95_s'] * 1e3:7.1f} ms  max {r['max_s']:6.2f} s  "
+                          f"final offset {r['max_final_offset']:.4f}  {r['statuses']}",
+                          flush=True)
+    if args.json:
+        tank = [r for r in rows if r["case"] == "tank" and r["solver"] == "bnb"
+                and r["Nb"] == 5] or rows[:1]
+        print(json.dumps(dict(median_s=tank[0]["median_s"], p95_s=tank[0]["p95_s"],
+                              solver=tank[0]["solver"], N=tank[0]["N"], Nb=tank[0]["Nb"],
+                              runs=rows)))
+
+
+if __name__ == "__main__":
+    main()
