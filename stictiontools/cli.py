@@ -1,4 +1,4 @@
-"""The ``stictiontools`` command: linearize the tank (28), run a valve law on a CSV file.
+"""The ``stictiontools`` command: linearize the tank (28), run a valve law, reproduce the paper.
 
 Subcommands follow DESIGN.md; bad input prints one line and exits with status 2.
 """
@@ -47,6 +47,57 @@ def _valve(args):
                comments="", fmt="%.10g")
 
 
+def _writable(out):
+    """Refuse an output directory that cannot be created or written, before any run."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    path = Path(out)
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK):
+        raise ValueError(f"--out: {out} is not a writable directory")
+    if path.exists():
+        try:
+            tempfile.TemporaryFile(dir=path).close()
+        except OSError:
+            raise ValueError(f"--out: {out} is not a writable directory") from None
+
+
+def _reproduce(args):
+    import time
+
+    from .experiments import STUDIES
+
+    studies = STUDIES if args.study == "all" else (args.study,)
+    if args.study not in STUDIES + ("all",):
+        raise ValueError(f"unknown study {args.study!r}; choose from "
+                         f"{', '.join(STUDIES + ('all',))}")
+    levels = None
+    if args.noise_levels is not None:
+        from .experiments.table2 import check_levels
+        levels = check_levels(args.noise_levels)
+    _writable(args.out)
+    t0 = time.perf_counter()
+    results = {}
+    for name in studies:
+        mod = __import__(f"stictiontools.experiments.{name}", fromlist=["run"])
+        kw = dict(levels=levels) if name == "table2" else {}
+        data, text = mod.run(args.out, quick=args.quick,
+                             progress=None if not args.json else False, **kw)
+        results[name] = data
+        if not args.json:
+            print(text + "\n", flush=True)
+    wall = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(results[studies[0]] if len(studies) == 1
+                         else {"study": "all", "wall_time_s": wall, "studies": results}))
+    else:
+        print(f"{len(studies)} studies in {wall:.0f} s; files in {args.out}")
+
+
 def _parser():
     p = argparse.ArgumentParser(
         prog="stictiontools",
@@ -69,6 +120,15 @@ def _parser():
     val.add_argument("--input", required=True, help="CSV, one column per valve")
     val.add_argument("--output", required=True, help="CSV with u and chi columns")
     val.set_defaults(func=_valve)
+    rep = sub.add_parser("reproduce", help="the paper's studies: figures, tables")
+    rep.add_argument("study", help="fig9, fig12, fig14, table2, fig15 or all")
+    rep.add_argument("--out", default="results", help="output directory (default results)")
+    rep.add_argument("--json", action="store_true", help="print one JSON object")
+    rep.add_argument("--quick", action="store_true",
+                     help="shortened scenarios (the tests use them)")
+    rep.add_argument("--noise-levels", type=float, nargs="+", default=None,
+                     help="R_wn values of table2 (default the paper's eight)")
+    rep.set_defaults(func=_reproduce)
     return p
 
 

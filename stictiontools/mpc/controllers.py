@@ -292,10 +292,12 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         Seconds per solve, below the sample time; the best incumbent (checked through
         the valve law) is used when it is reached, and the status says so.
     valve_tail : float, default 1e6
-        Exact penalty on |chi_N - chi_ss| of the sticky valves. A valve at rest off
-        its target stays there for ever, a cost no finite horizon sees: without it the
-        global optimum keeps small offsets that would take two slips to remove (the
-        paper's explanation of its scenario 1). 0 gives the paper's V_f alone.
+        Terminal weight on (chi_N - chi_ss)^2 of the sticky valves, added to Q_N. A
+        valve at rest off its target stays there for ever, a cost no finite horizon
+        sees: without it the global optimum keeps small offsets that would take two
+        slips to remove (the paper's explanation of its scenario 1). Quadratic, not an
+        exact L1 penalty, so that target wander of a few hundredths (noise in d_hat)
+        is not worth two slips: the L1 form made the valve hunt. 0: the paper's V_f.
     """
 
     def __init__(self, process, valve, N, Q, x0, u0, Nb=None, cost="revised", Qs=None,
@@ -391,8 +393,12 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         law, m = self.valve, self.model.m
         if self.pure:               # scenario 2: the warm start alone, open loop
             if self._new_target(x_ss):
-                self._ws = (x_ss[self.sticky].copy(),
-                            self._warm_sequence(x, x_ss, u_ss), 0)
+                # (23) always opens with a kick of a fS: only when the valve is off target
+                off = np.abs(x[self.sticky] - x_ss[self.sticky]).max() > 0.05
+                seq = (self._warm_sequence(x, x_ss, u_ss) if off else
+                       np.tile(np.where(np.isin(np.arange(m), self.sticky), self.v_prev,
+                                        u_ss), (self.N, 1)))
+                self._ws = (x_ss[self.sticky].copy(), seq, 0)
             tgt, seq, i = self._ws
             self._ws = (tgt, seq, i + 1)
             U = seq[min(i, len(seq) - 1):]

@@ -78,7 +78,7 @@ class DynamicOptimizer:
     ltv : bool, optional
         Per-step Parameters (A_i, B_i, c_i); default: True for nonlinear models.
     tail : (indices, rho), optional
-        Exact penalty rho |x_N[i] - x_ss[i]|_1 on some terminal states: the SE-MPC's
+        Extra terminal weight rho |x_N[i] - x_ss[i]|^2 on some states: the SE-MPC's
         sticky valve positions, whose offset at rest would last forever.
     dynamics : object, optional
         Builder of the model constraints with ``constraints(X, U)`` and
@@ -120,10 +120,13 @@ class DynamicOptimizer:
             cost += cp.sum_squares(Ln @ (X[N] - self.x_ss))
         if tail is not None and len(tail[0]) and tail[1] > 0:
             idx = np.asarray(tail[0])
-            cost += tail[1] * cp.sum(cp.abs(X[N, idx] - self.x_ss[idx]))
+            cost += tail[1] * cp.sum_squares(X[N, idx] - self.x_ss[idx])
+        self.qs_scale = None
         if Qs is not None:
             Lqs = factor("Qs", Qs, m)
-            cost += cp.sum_squares((X[1:, :m] - X[:-1, :m]) @ Lqs.T)
+            # a Parameter in front, so a branch and bound can drop this term for a bound
+            self.qs_scale = cp.Parameter(nonneg=True, value=1.0, name="qs_scale")
+            cost += self.qs_scale * cp.sum_squares((X[1:, :m] - X[:-1, :m]) @ Lqs.T)
         cons = [X[0] == self.x0] + dyn
         cons += box(U, *bounds("u", u_min, u_max, m))
         cons += box(dU, *bounds("du", du_min, du_max, m))

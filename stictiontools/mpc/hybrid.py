@@ -198,7 +198,8 @@ class ModeBranchAndBound:
                 self.dyn.d_up.value.copy(), self.dyn.d_dn.value.copy())
 
     def _cheap(self, fixed):
-        return sum(self.slip_cost[j] for (i, j), mode in fixed.items() if mode)
+        slips = sum(self.slip_cost[j] for (i, j), mode in fixed.items() if mode)
+        return self.rest_bound + slips if slips else 0.0
 
     def _pruned(self, bound, best):
         return best is not None and bound >= best[0] - self.atol - self.rtol * abs(best[0])
@@ -210,6 +211,16 @@ class ModeBranchAndBound:
         o.x0.value, o.u_prev.value = np.asarray(x0, float), np.asarray(u_prev, float)
         o.x_ss.value, o.u_ss.value = np.asarray(x_ss, float), np.asarray(u_ss, float)
         self.nodes, best = 0, None
+        self.rest_bound = 0.0
+        qs = self.opt.qs_scale
+        if qs is not None and np.any(self.slip_cost > 0):
+            qs.value = 0.0                       # everything but the valve-rate term
+            node = self._relax({})
+            qs.value = 1.0
+            if node is None:                     # the relaxation is infeasible: so is all
+                return None, None, None, dict(status="infeasible", nodes=self.nodes,
+                                              time=time.perf_counter() - t0)
+            self.rest_bound = node[0]
         if seed_modes is not None:
             best = self._relax({k: int(seed_modes[k]) for k in self.order})
         stack = [(0, {})]              # (number of fixed pairs, fixed modes)
