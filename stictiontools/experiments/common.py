@@ -93,8 +93,10 @@ def score(name, res, chi_se):
     return jcl(res.y, res.y_sp, res.chi, chi_se, S_p, R_p) / 1e7
 
 
-def summary(res):
-    ptp, off = interval_stats(res.y, res.y_sp, TS, window=200.0)
+def summary(res, scale=1.0):
+    """Oscillation over the last 200 s of each set-point interval (scaled with the
+    intervals in shortened runs), offsets at their ends, solve times."""
+    ptp, off = interval_stats(res.y, res.y_sp, TS, window=200.0 * scale)
     t = res.solve_time[1:]
     return dict(y1_peak_to_peak=float(ptp[1:, 0].max()),
                 max_final_offset=float(off[1:].max()),

@@ -35,11 +35,11 @@ def nominal(out_dir=None, quick=False, progress=False):
 
 
 def run(out_dir=None, quick=False, progress=False):
-    res, _ = nominal(out_dir, quick, progress)
+    res, scale = nominal(out_dir, quick, progress)
     chi_se = res["SE"].chi
     ctrl = {}
     for n, r in res.items():
-        s = common.summary(r)
+        s = common.summary(r, scale)
         s["J_CL"] = common.score(n if n != "NMPC-SF" else "SU", r, chi_se)
         ctrl[n] = s
     data = {"study": "fig14", "controllers": ctrl,

@@ -1,0 +1,84 @@
+"""The paper's qualitative findings on shortened scenarios, and the reproduce command."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from stictiontools.experiments import fig9, fig14, fig15, table2
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    """One output directory for the module: the nominal runs are cached and shared."""
+    return tmp_path_factory.mktemp("results")
+
+
+def test_fig9_inverse_exact_then_not(out):
+    data, _ = fig9.run(out)
+    assert data["in_domain_before_1500s"]
+    assert data["max_error_before_1500s"] < 1e-9
+    assert data["max_error_after_1500s"] > 1.0
+    assert (out / "fig9.png").exists() and (out / "fig9.csv").exists()
+
+
+def test_fig14_nominal_se_below_a_tenth(out):
+    data, text = fig14.run(out, quick=True)
+    c = data["controllers"]
+    assert c["SE"]["J_CL"] < c["SU"]["J_CL"] / 10       # paper: 0.10 vs 1.65
+    assert c["SE"]["J_CL"] < c["SI"]["J_CL"] / 10       # paper: 0.10 vs 1.75
+    assert c["SE"]["y1_peak_to_peak"] < 0.05 and c["NMPC-SF"]["y1_peak_to_peak"] < 0.05
+    assert c["SU"]["y1_peak_to_peak"] > 0.2 and c["SI"]["y1_peak_to_peak"] > 0.2
+    assert json.loads((out / "fig14.json").read_text())["study"] == "fig14"
+    assert "paper" in text
+
+
+def test_table2_se_grows_with_noise(out):
+    levels = [0.0, 1e-3, 0.1]
+    data, _ = table2.run(out, quick=True, levels=levels)
+    J = data["J_CL"]
+    assert all(J["SE"][i] > 10 * J["SE"][0] for i in (1, 2))
+    assert J["SE"][2] > J["SU"][2] and J["SE"][2] > J["SI"][2]
+    assert max(J["SI"]) < 3 * min(J["SI"])                # SI roughly flat
+    assert data["paper"]["SE"][0] == pytest.approx(0.1009)
+
+
+def test_fig15_se_best_at_zero_error_si_more_robust(out):
+    data, _ = fig15.run(out, quick=True)
+    for kind in ("e_S", "e_D"):
+        es = data[kind]
+        se, si = np.array(data["J_CL"]["SE"][kind]), np.array(data["J_CL"]["SI"][kind])
+        assert np.argmin(se) == es.index(0.0)
+        # SI varies less than SE over the same errors (as a ratio: J spans decades)
+        assert si.max() / si.min() < se.max() / se.min()
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "stictiontools", "reproduce", *args],
+                          capture_output=True, text=True)
+
+
+@pytest.mark.parametrize("args, word", [
+    (["fig99"], "unknown study"),
+    (["table2", "--noise-levels", "-0.001"], "noise levels"),
+])
+def test_reproduce_bad_input(tmp_path, args, word):
+    res = run_cli(*args, "--out", str(tmp_path / "o"))
+    assert res.returncode == 2
+    assert word in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_reproduce_unwritable_dir(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    res = run_cli("fig9", "--out", str(blocker / "sub"))
+    assert res.returncode == 2 and "writable" in res.stderr
+    assert blocker.read_text() == "not a directory"
+
+
+def test_reproduce_fig9_json(tmp_path):
+    res = run_cli("fig9", "--out", str(tmp_path), "--json")
+    assert res.returncode == 0
+    assert json.loads(res.stdout)["study"] == "fig9"
