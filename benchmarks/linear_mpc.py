@@ -19,22 +19,19 @@ import control.optimal as opt
 import cvxpy as cp
 import numpy as np
 
-from stictiontools import HeStiction, QuadrupleTank, hammerstein, valve
+from stictiontools import HeStiction
+from stictiontools.experiments import common
 from stictiontools.mpc import DynamicOptimizer, LinearModel, StictionInversionMPC
 from stictiontools.simulate import closed_loop
 
-N = 50
-TUNING = dict(Q=np.diag([1, 1, 1e-6, 1e-6]), S=np.diag([10.0, 100.0]),
-              R=np.diag([1e3, 1e3]), QN=100 * np.eye(4))
+N = common.N
+TUNING = common.TUNING["SI"]
 
 
 def closed_loop_times(solver, samples=160):
-    tank = QuadrupleTank()
-    proc = tank.discretize(5.0)
-    chi0 = np.array([39.58, 38.15])
-    xi0 = tank.steady_state(chi0)
-    plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
-                         valve(0.0, 0.0, dt=5.0, name="V2", offset=1)], proc)
+    proc, xi0 = common.tank()
+    chi0 = common.CHI0
+    plant = common.plant()
     opts = dict(solver=cp.CLARABEL) if solver == "cvxpy" else None
     mpc = StictionInversionMPC(proc, chi0, HeStiction([6.0, 0.0], [2.0, 0.0]), N=N,
                                x0=xi0, u0=chi0, solver=solver, solver_opts=opts, **TUNING)
@@ -48,9 +45,8 @@ def closed_loop_times(solver, samples=160):
 
 def same_problem():
     """One finite-horizon QP, ours and python-control's, in deviation variables."""
-    tank = QuadrupleTank()
-    proc = tank.discretize(5.0)
-    chi0 = np.array([39.58, 38.15])
+    proc, _ = common.tank()
+    chi0 = common.CHI0
     model = LinearModel(proc, chi0)
     Q, R, QN = TUNING["Q"], TUNING["R"], TUNING["QN"]
     x0 = np.zeros(4)

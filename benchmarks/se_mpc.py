@@ -13,26 +13,22 @@ import json
 
 import numpy as np
 
-from stictiontools import HeStiction, QuadrupleTank, hammerstein, third_order_plant, valve
+from stictiontools import HeStiction, hammerstein, third_order_plant, valve
+from stictiontools.experiments import common
 from stictiontools.metrics import interval_stats
 from stictiontools.mpc import StictionEmbeddingMPC
 from stictiontools.simulate import closed_loop
 
 
 def tank_case(solver, Nb, L):
-    tank = QuadrupleTank()
-    proc = tank.discretize(5.0)
-    chi0 = np.array([39.58, 38.15])
-    xi0 = tank.steady_state(chi0)
-    plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
-                         valve(0.0, 0.0, dt=5.0, name="V2", offset=1)], proc)
+    proc, xi0 = common.tank()
+    chi0 = common.CHI0
+    plant = common.plant()
     sp = np.vstack([np.tile([12.0, 12.19], (20, 1)), np.tile([13.0, 13.0], (L, 1)),
                     np.tile([12.0, 12.19], (L, 1))])
-    se = StictionEmbeddingMPC(proc, HeStiction([6.0, 0.0], [2.0, 0.0]), N=50,
-                              Q=np.diag([1e3, 1e3, 1, 1, 1e-6, 1e-6]),
-                              Qs=np.diag([10.0, 100.0]), QN=100 * np.eye(6),
+    se = StictionEmbeddingMPC(proc, HeStiction([6.0, 0.0], [2.0, 0.0]), N=common.N,
                               x0=np.r_[chi0, xi0], u0=chi0, Nb=Nb, miqp=solver,
-                              warm_start="four_move")
+                              warm_start="four_move", **common.TUNING["SE"])
     return closed_loop(plant, se, sp, np.r_[chi0, xi0]), 5.0
 
 
