@@ -145,10 +145,15 @@ class CompiledQP:
     def _data(self, theta=None):
         th1 = np.append(self._theta() if theta is None else theta, 1.0)
         qd = self._Tq @ th1
-        A = self._A_pat.copy()
-        A.data = self._TA @ th1
-        P = self._P_pat.copy()
-        P.data = self._TP @ th1
+        if self._fixed and getattr(self, "_PA", None) is not None:
+            P, A = self._PA                      # fixed matrices: computed once
+        else:
+            A = self._A_pat.copy()
+            A.data = self._TA @ th1
+            P = self._P_pat.copy()
+            P.data = self._TP @ th1
+            if self._fixed:
+                self._PA = (P, A)
         return P, A, qd[:-1], float(qd[-1]), self._Tb @ th1
 
     def solve(self):
