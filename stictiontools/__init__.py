@@ -14,3 +14,9 @@ from .linearize import OperatingPoint, operating_point, linearize, plant_jacobia
 from .simulate import simulate_open_loop, OpenLoopResult
 
 __version__ = "0.1.0"
+
+__all__ = ["HeStiction", "HeStandardStiction", "StenmanStiction", "KanoStiction", "STICK",
+           "SLIP_UP", "SLIP_DOWN", "QuadrupleTank", "QuadrupleTankParams", "RK4Process",
+           "LinearProcess", "third_order_plant", "PRESETS", "ValveBlock", "valve",
+           "hammerstein", "HammersteinPlant", "OperatingPoint", "operating_point",
+           "linearize", "plant_jacobians", "simulate_open_loop", "OpenLoopResult"]

@@ -11,3 +11,9 @@ from .dynamic import DynamicOptimizer
 from .controllers import (StictionUnawareMPC, StictionInversionMPC, StictionEmbeddingMPC,
                           OffsetFreeMPC)
 from .hybrid import HybridValveDynamics, ModeBranchAndBound
+
+__all__ = ["CompiledQP", "SolverError", "QPResult", "UnawareModel", "LinearModel",
+           "EmbeddingModel", "check_detectability", "EKF", "TargetOptimizer",
+           "DynamicOptimizer", "StictionUnawareMPC", "StictionInversionMPC",
+           "StictionEmbeddingMPC", "OffsetFreeMPC", "HybridValveDynamics",
+           "ModeBranchAndBound"]

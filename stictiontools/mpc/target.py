@@ -7,7 +7,7 @@ import cvxpy as cp
 import numpy as np
 
 from ._qp import bounds, box, factor
-from .compiled import CompiledQP, SolverError
+from .compiled import CompiledQP
 
 __all__ = ["TargetOptimizer"]
 
