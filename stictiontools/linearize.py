@@ -12,7 +12,8 @@ import numpy as np
 
 from ._checks import as_finite
 
-__all__ = ["OperatingPoint", "operating_point", "linearize", "plant_jacobians"]
+__all__ = ["OperatingPoint", "operating_point", "linearize", "plant_jacobians",
+           "stack_jacobians"]
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,15 @@ def linearize(process, xi, chi, name=None):
                       outputs=process.output_labels)
 
 
+def stack_jacobians(dx, du, A, B):
+    """Jacobians of z+ = [chi; f(xi, chi)], chi = phi(chi_prev, u), from the valve
+    partials (diagonals dx = dchi/dchi_prev, du = dchi/du) and the process's (A, B)."""
+    m, n = len(dx), A.shape[0]
+    Az = np.block([[np.diag(dx), np.zeros((m, n))], [B * dx, A]])
+    Bz = np.vstack([np.diag(du), B * du])
+    return Az, Bz
+
+
 def plant_jacobians(plant, z, u):
     """Jacobians of plant (3), z+ = [phi(chi_prev, u); f(xi, phi(chi_prev, u))].
 
@@ -138,7 +148,4 @@ def plant_jacobians(plant, z, u):
     u = np.asarray(u, float)
     chi = plant.valve_step(z[:m], u)
     dx, du = plant.valve_partials(z[:m], u)
-    A, B = plant.process.jacobians(z[m:], chi)
-    Az = np.block([[np.diag(dx), np.zeros((m, plant.process.n))], [B * dx, A]])
-    Bz = np.vstack([np.diag(du), B * du])
-    return Az, Bz
+    return stack_jacobians(dx, du, *plant.process.jacobians(z[m:], chi))

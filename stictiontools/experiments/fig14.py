@@ -19,7 +19,9 @@ def simulate(name, R_wn=0.0, seed=0, fs_hat=common.FS, fd_hat=common.FD, scale=1
     return {k: getattr(res, k).tolist() for k in ("t", "y", "y_sp", "u", "chi", "solve_time")}
 
 
-class _Res:
+class Run:
+    """A cached run (a dict of lists, as ``simulate`` returns) with array attributes."""
+
     def __init__(self, d):
         for k, v in d.items():
             setattr(self, k, np.asarray(v))
@@ -31,7 +33,7 @@ def nominal(out_dir=None, quick=False, progress=False):
     cache = None if out_dir is None else Path(out_dir) / "runs" / f"nominal_{scale:g}"
     runs = sweep(simulate, [(n, dict(name=n, scale=scale)) for n in NAMES], cache,
                  progress=progress, desc="fig14")
-    return {n: _Res(r) for n, r in runs.items()}, scale
+    return {n: Run(r) for n, r in runs.items()}, scale
 
 
 def run(out_dir=None, quick=False, progress=False):

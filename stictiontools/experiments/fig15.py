@@ -5,10 +5,9 @@ nominal (no noise); chi^SE from the nominal SE run.
 """
 from pathlib import Path
 
-import numpy as np
 
 from . import common
-from .fig14 import nominal, simulate
+from .fig14 import Run, nominal, simulate
 from .sweep import sweep
 
 E_S = [-2.0, -1.0, 0.0, 1.0, 2.0]
@@ -29,9 +28,7 @@ def run(out_dir=None, quick=False, progress=False):
     runs = sweep(simulate, jobs, cache, progress=progress, desc="fig15")
 
     def J(n, fs, fd):
-        r = runs[f"{n}_{fs:g}_{fd:g}_{scale:g}"]
-        return common.score(n, type("R", (), {k: np.asarray(x) for k, x in r.items()}),
-                            chi_se)
+        return common.score(n, Run(runs[f"{n}_{fs:g}_{fd:g}_{scale:g}"]), chi_se)
 
     out = {n: {"e_S": [J(n, *cases[("e_S", e)]) for e in e_s],
                "e_D": [J(n, *cases[("e_D", e)]) for e in e_d]} for n in NAMES}

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import common
-from .fig14 import nominal, simulate
+from .fig14 import Run, nominal, simulate
 from .sweep import sweep
 
 NOISE = [0.0, 1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1]
@@ -43,9 +43,7 @@ def run(out_dir=None, quick=False, progress=False, levels=None, seeds=(0, 1, 2))
 
     def J(n, v, s):
         key = f"{n}_{v:g}_{s if v else seeds[0]}_{scale:g}"
-        r = runs[key]
-        res = type("R", (), {k: np.asarray(x) for k, x in r.items()})
-        return common.score(n, res, chi_se)
+        return common.score(n, Run(runs[key]), chi_se)
 
     table = {n: [J(n, v, seeds[0]) for v in levels] for n in NAMES}
     spread = {n: [[J(n, v, s) for s in seeds] for v in levels] for n in NAMES}

@@ -1,7 +1,7 @@
 """Small helpers for building the DPP problems: weight factors and bounds."""
 import numpy as np
 
-from .._checks import as_matrix, as_finite
+from .._checks import as_matrix
 
 
 def factor(name, W, n):
@@ -22,8 +22,7 @@ def factor(name, W, n):
 
 def bounds(name, lo, hi, n):
     """(lo, hi) as arrays of length n with +-inf for None; lo <= hi is checked."""
-    lo = np.full(n, -np.inf) if lo is None else np.broadcast_to(
-        as_finite(name + "_min", lo) if np.all(np.isfinite(lo)) else np.asarray(lo, float), (n,))
+    lo = np.full(n, -np.inf) if lo is None else np.broadcast_to(np.asarray(lo, float), (n,))
     hi = np.full(n, np.inf) if hi is None else np.broadcast_to(np.asarray(hi, float), (n,))
     if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
         raise ValueError(f"{name} bounds contain NaN")
@@ -34,11 +33,6 @@ def bounds(name, lo, hi, n):
 
 def box(expr, lo, hi):
     """Constraints lo <= expr <= hi for the finite entries only."""
-    cons = []
-    if np.any(np.isfinite(lo)):
-        i = np.flatnonzero(np.isfinite(lo))
-        cons.append(expr[i] >= lo[i]) if expr.ndim == 1 else cons.append(expr[:, i] >= lo[i])
-    if np.any(np.isfinite(hi)):
-        i = np.flatnonzero(np.isfinite(hi))
-        cons.append(expr[i] <= hi[i]) if expr.ndim == 1 else cons.append(expr[:, i] <= hi[i])
-    return cons
+    pick = (lambda i: expr[i]) if expr.ndim == 1 else (lambda i: expr[:, i])
+    i, j = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
+    return ([pick(i) >= lo[i]] if len(i) else []) + ([pick(j) <= hi[j]] if len(j) else [])

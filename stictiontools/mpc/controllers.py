@@ -12,9 +12,10 @@ import control
 import numpy as np
 
 from .._checks import as_finite
+from ..linearize import stack_jacobians
 from ..valves import HeStiction
 from .compiled import SolverError
-from .dynamic import DynamicOptimizer
+from .dynamic import DynamicOptimizer, shifted
 from .estimator import EKF
 from .models import LinearModel, UnawareModel
 from .target import TargetOptimizer
@@ -124,7 +125,7 @@ class OffsetFreeMPC:
         except SolverError as exc:
             x_ss, u_ss = self._guess
             status = f"failed: {exc}"
-            self.plan = np.vstack([self.plan[1:], self.plan[-1:]])
+            self.plan = shifted(self.plan)
         v = self.plan[0].copy()
         u = self._output(v)
         self.ekf.predict(v)
@@ -135,7 +136,6 @@ class OffsetFreeMPC:
 
     def _extra_info(self):
         return {}
-
 
     _STATE = ("v_prev", "plan", "_guess", "last")
 
@@ -404,7 +404,7 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
             U = seq[min(i, len(seq) - 1):]
             return np.vstack([U, np.tile(U[-1], (self.N - len(U), 1))]), "warm_start"
         self._dyn.update(x, d, self.plan)
-        seeds = [np.vstack([self.plan[1:], self.plan[-1:]])]
+        seeds = [shifted(self.plan)]
         if self.warm_start is not None and self._new_target(x_ss):
             self._ws = (x_ss[self.sticky].copy(), None, 0)
             seeds.insert(0, self._warm_sequence(x, x_ss, u_ss))
@@ -454,6 +454,5 @@ class _AtRest:
         m, proc = self.m, self.model.process
         h = self.healthy.astype(float)
         A, B = proc.jacobians(x[m:], self._chi(x, u) + d)
-        Fx = np.block([[np.diag(1 - h), np.zeros((m, proc.n))], [B * (1 - h), A]])
-        Fu = np.vstack([np.diag(h), B * h])
+        Fx, Fu = stack_jacobians(1 - h, h, A, B)
         return Fx, Fu, np.vstack([np.zeros((m, m)), B])

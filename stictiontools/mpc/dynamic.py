@@ -12,7 +12,13 @@ from .._checks import as_int
 from ._qp import bounds, box, factor
 from .compiled import CompiledQP
 
-__all__ = ["DynamicOptimizer", "AffineDynamics"]
+__all__ = ["DynamicOptimizer", "AffineDynamics", "shifted"]
+
+
+def shifted(plan):
+    """The previous plan moved one sample on, its last move held: the warm start and
+    linearization point of the next sample (and the fallback when a solve fails)."""
+    return np.vstack([plan[1:], plan[-1:]])
 
 
 class AffineDynamics:
@@ -47,7 +53,7 @@ class AffineDynamics:
         if not self.ltv:
             self.c.value = m.B @ d + m.offset
             return
-        U = np.vstack([plan[1:], plan[-1:]])
+        U = shifted(plan)
         for i in range(self.N):
             Fx, Fu, _ = m.jacobians(x, U[i], d)
             x_next = m.f(x, U[i], d)

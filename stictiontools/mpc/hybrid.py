@@ -17,6 +17,7 @@ import cvxpy as cp
 import numpy as np
 
 from .._checks import as_int
+from .dynamic import shifted
 
 __all__ = ["HybridValveDynamics", "ModeBranchAndBound", "EPS"]
 
@@ -125,7 +126,7 @@ class HybridValveDynamics:
         if not self.ltv:
             self.c.value = proc.B @ d
             return
-        U = np.vstack([plan[1:], plan[-1:]])
+        U = shifted(plan)
         chi, xi = x[:m], x[m:]
         for i in range(self.N):
             chi = self.model.valve.step(chi, U[i])

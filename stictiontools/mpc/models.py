@@ -7,7 +7,7 @@ the embedding model (9) puts the valve law in front of the process (z = [chi_pre
 import numpy as np
 
 from .._checks import as_finite
-from ..linearize import operating_point
+from ..linearize import operating_point, stack_jacobians
 
 __all__ = ["UnawareModel", "LinearModel", "EmbeddingModel", "check_detectability"]
 
@@ -120,7 +120,5 @@ class EmbeddingModel(_Model):
         chi = self.valve.step(x[:m], u)
         dx, du = (np.broadcast_to(v, (m,)) for v in self.valve.partials(x[:m], u))
         A, B = self.process.jacobians(x[m:], chi + d)
-        Fx = np.block([[np.diag(dx), np.zeros((m, self.process.n))], [B * dx, A]])
-        Fu = np.vstack([np.diag(du), B * du])
-        Fd = np.vstack([np.zeros((m, m)), B])
-        return Fx, Fu, Fd
+        Fx, Fu = stack_jacobians(dx, du, A, B)
+        return Fx, Fu, np.vstack([np.zeros((m, m)), B])
