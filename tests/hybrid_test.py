@@ -170,3 +170,17 @@ def test_quadruple_tank_se_tracks_without_oscillation_or_offset():
     assert off[1:].max() < 0.02
     assert max(mismatch) < 1e-6
     assert np.ptp(res.chi[:, 0]) > 1.0            # the sticky valve did move
+
+
+def test_se_block_snapshot_restores_its_warm_start():
+    """As a python-control block the SE-MPC re-steps a sample from a snapshot: the
+    warm start in progress must be part of it, or a re-step would skip moves."""
+    se = StictionEmbeddingMPC(P, LAW, N=10, Q=Q_SISO, QN=100 * Q_SISO, x0=Z0, u0=[50.0],
+                              Qs=np.eye(1), warm_start="four_move", pure_warm_start=True)
+    y = P.h(Z0[1:])
+    snap = se._snapshot()
+    first = se.step(y, [60.0])
+    se._restore(snap)
+    np.testing.assert_array_equal(se.step(y, [60.0]), first)
+    second = se.step(y, [60.0])
+    assert not np.array_equal(second, first)        # the sequence went on

@@ -363,6 +363,9 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
                 slip = np.diag(Qs_)[sticky] * (M * (fs[sticky] + EPS - fd)) ** 2
         self.bnb = ModeBranchAndBound(self.dynamic, time_limit, slip) if relaxed else None
 
+    #: the warm start in progress and the last check belong to the snapshot of a block
+    _STATE = OffsetFreeMPC._STATE + ("_ws", "_mismatch", "_nodes")
+
     def reset(self, x0, u0, d0=None):
         super().reset(x0, u0, d0)
         self._ws = None            # (target chi_ss, sequence, index) of the warm start
