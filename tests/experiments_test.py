@@ -82,3 +82,17 @@ def test_reproduce_fig9_json(tmp_path):
     res = run_cli("fig9", "--out", str(tmp_path), "--json")
     assert res.returncode == 0
     assert json.loads(res.stdout)["study"] == "fig9"
+
+
+def test_su_is_flat_in_noise_at_a_fixed_estimator(out):
+    """Why our SU is not flat in Table 2: R_kf = R_wn, not the noise. With R_kf held
+    at the floor 1e-4, SU's J_CL barely moves from R_wn = 0 to 0.1 (the paper's
+    finding); at zero noise, R_kf = 1e-3 alone gives the drop Table 2 shows."""
+    from stictiontools.experiments import common
+    nom, scale = fig14.nominal(out, quick=True)
+    chi_se = nom["SE"].chi
+    J = {v: common.score("SU", common.run("SU", R_wn=v, R_kf=1e-4, scale=scale), chi_se)
+         for v in (0.0, 1e-3, 0.1)}
+    assert max(J.values()) < 2 * min(J.values())
+    slow = common.score("SU", common.run("SU", R_kf=1e-3, scale=scale), chi_se)
+    assert slow < J[0.0] / 10

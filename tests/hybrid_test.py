@@ -25,14 +25,14 @@ QXI = P.C.T @ P.C + 1e-6 * np.eye(3)
 Q_SISO = np.block([[np.eye(1), np.zeros((1, 3))], [np.zeros((3, 1)), QXI]])
 
 
-def siso_problem(N, Nb, mode):
+def siso_problem(N, Nb, mode, solver="clarabel"):
     """The SE dynamic problem on P(s): MIQP (SCIP), relaxed (B&B) or fixed modes."""
     model = EmbeddingModel(LAW, P)
     dyn = HybridValveDynamics(model, N, Nb, relaxed=(mode != "miqp"))
     opts = dict(solver=cp.SCIP) if mode == "miqp" else None
     opt = DynamicOptimizer(model, N, Q_SISO, R=np.eye(1), S=np.eye(1), QN=100 * Q_SISO,
                            du_min=-12.5, du_max=12.5, dynamics=dyn,
-                           solver="cvxpy" if mode == "miqp" else "clarabel",
+                           solver="cvxpy" if mode == "miqp" else solver,
                            solver_opts=opts)
     dyn.update(None, np.zeros(1), None)
     return opt, dyn
@@ -41,8 +41,8 @@ def siso_problem(N, Nb, mode):
 @pytest.mark.parametrize("N, chi0, chi_target", [(2, 50.0, 60.0), (3, 50.0, 53.0),
                                                  (4, 50.0, 60.0), (4, 60.0, 44.0)])
 def test_miqp_equals_best_fixed_mode_qp(N, chi0, chi_target):
-    """Global optimality: SCIP's MIQP optimum and our branch and bound both equal the
-    best of the 3^N fixed-mode QPs, enumerated here."""
+    """Global optimality: SCIP's MIQP optimum and our branch and bound (on either node
+    solver) equal the best of the 3^N fixed-mode QPs, enumerated here."""
     x0, xss = np.r_[chi0, xi_ss(chi0)], np.r_[chi_target, xi_ss(chi_target)]
     args = (x0, [chi0], xss, [chi_target])
     miqp, mdyn = siso_problem(N, N, "miqp")
@@ -60,13 +60,14 @@ def test_miqp_equals_best_fixed_mode_qp(N, chi0, chi_target):
             best = min(best, fixed.problem.value)
     assert np.isfinite(best)
     assert res.objective == pytest.approx(best, rel=1e-6)
-    bnb_opt, _ = siso_problem(N, N, "relaxed")
-    _, U, modes, info = ModeBranchAndBound(bnb_opt).solve(*args)
-    assert info["status"] == "optimal"
-    assert info["objective"] == pytest.approx(best, rel=1e-6)
-    # the plan is what the valve law does: re-simulated modes equal the planned ones
-    chi = LAW.simulate(U[:, 0], chi0)
-    assert np.all(np.diff(np.r_[chi0, chi]) != 0) == np.all(modes[:, 0] != 0)
+    for node_solver in ("clarabel", "daqp"):      # sparse interior point, condensed
+        bnb_opt, _ = siso_problem(N, N, "relaxed", node_solver)
+        _, U, modes, info = ModeBranchAndBound(bnb_opt).solve(*args)
+        assert info["status"] == "optimal"
+        assert info["objective"] == pytest.approx(best, rel=1e-6)
+        # the plan is what the valve law does: re-simulated modes equal the planned ones
+        chi = LAW.simulate(U[:, 0], chi0)
+        assert np.all(np.diff(np.r_[chi0, chi]) != 0) == np.all(modes[:, 0] != 0)
 
 
 def test_healthy_valves_get_no_binaries():
@@ -151,8 +152,10 @@ CHI0 = np.array([39.58, 38.15])
 XI0 = TANK.steady_state(CHI0)
 
 
-def test_quadruple_tank_se_tracks_without_oscillation_or_offset():
-    """Valve 1 sticky: [12.00, 12.19] -> [13, 13] -> back, 1500 s each (paper tuning)."""
+@pytest.mark.parametrize("solver", ["clarabel", "daqp"])
+def test_quadruple_tank_se_tracks_without_oscillation_or_offset(solver):
+    """Valve 1 sticky: [12.00, 12.19] -> [13, 13] -> back, 1500 s each (paper tuning),
+    with either node solver of the branch and bound."""
     sp = np.vstack([np.tile([12.0, 12.19], (20, 1)), np.tile([13.0, 13.0], (300, 1)),
                     np.tile([12.0, 12.19], (300, 1))])
     plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
@@ -160,7 +163,7 @@ def test_quadruple_tank_se_tracks_without_oscillation_or_offset():
     se = StictionEmbeddingMPC(PROC, HeStiction([6.0, 0.0], [2.0, 0.0]), N=50,
                               Q=np.diag([1e3, 1e3, 1, 1, 1e-6, 1e-6]), Qs=np.diag([10.0, 100.0]),
                               QN=100 * np.eye(6), x0=np.r_[CHI0, XI0], u0=CHI0, Nb=5,
-                              warm_start="four_move")
+                              warm_start="four_move", solver=solver)
     mismatch = []
     step = se.step
     se.step = lambda y, s: (step(y, s), mismatch.append(se.last.valve_mismatch))[0]
@@ -184,3 +187,30 @@ def test_se_block_snapshot_restores_its_warm_start():
     np.testing.assert_array_equal(se.step(y, [60.0]), first)
     second = se.step(y, [60.0])
     assert not np.array_equal(second, first)        # the sequence went on
+
+
+def test_first_move_of_a_stuck_valve_is_centered():
+    """The revised cost leaves a stuck valve's input anywhere in the band; the applied
+    move is the one at the valve position, within the bounds on u and Delta u."""
+    se = StictionEmbeddingMPC(P, LAW, N=4, Q=Q_SISO, QN=100 * Q_SISO, x0=Z0, u0=[50.0],
+                              Qs=np.eye(1))
+    X = np.full((5, 4), 50.0)                       # the valve stays at 50: stuck
+    se.v_prev = np.array([54.0])
+    U = np.array([[54.9], [55.0], [55.0], [55.0]])
+    np.testing.assert_allclose(se._center_first_move(U, X, np.array([50.0]))[:, 0],
+                               [50.0, 55.0, 55.0, 55.0])
+    # Delta u bound a fS = 12.5 to u_1 = 63 keeps u_0 >= 50.5
+    U[1:] = 63.0
+    assert se._center_first_move(U, X, np.array([50.0]))[0, 0] == pytest.approx(50.5)
+    X[1, 0] = 57.0                                  # a slip: u_0 sets chi_0, untouched
+    np.testing.assert_array_equal(se._center_first_move(U, X, np.array([50.0])), U)
+
+
+def test_overestimated_static_friction_does_not_make_the_valve_hunt():
+    """fS_hat = 8 for a valve with fS = 6 (Figure 15, e_S = -2): a first move on the
+    band edge of the model would slip the real valve every sample."""
+    from stictiontools.experiments import common
+    res = common.run("SE", fs_hat=8.0, scale=0.3)
+    moves = np.count_nonzero(np.abs(np.diff(res.chi[:, 0])) > 1e-9)
+    assert moves <= 12              # 6 here (two moves per set point); 140 of 140 samples
+                                    # when the band-edge first move was applied

@@ -35,6 +35,10 @@ R_FLOOR = 1e-4
 #: switching horizon of the SE-MPC in the studies: Nb = 3 gave the nominal closed loop
 #: of Nb = 5 and 10 exactly and is 2-4x faster under noise (benchmarks/se_mpc.py)
 NB_STUDY = 3
+#: node QP solver of the SE-MPC's branch and bound in the studies (the controller's
+#: default): the condensed dense active set (DAQP), 4-6x faster than Clarabel on this
+#: tank under noise and equal to it on every node checked (benchmarks/se_mpc.py)
+SE_SOLVER = "daqp"
 
 #: Set points [y1, y2] (cm) and how many samples each holds: steps on both levels around
 #: the operating point of (28), up, sideways (a small step on y1), and back.
@@ -61,10 +65,12 @@ def plant(fs=FS, fd=FD):
                         valve(0.0, 0.0, dt=TS, name="V2", offset=1)], proc)
 
 
-def controller(name, R_wn=0.0, fs_hat=FS, fd_hat=FD):
-    """One of NMPC-SF, SU, SI, SE with the paper's tuning, as a fresh object."""
+def controller(name, R_wn=0.0, fs_hat=FS, fd_hat=FD, R_kf=None):
+    """One of NMPC-SF, SU, SI, SE with the paper's tuning, as a fresh object.
+
+    The EKF's R_kf is R_wn (floored at :data:`R_FLOOR`) as in the paper, or `R_kf`."""
     proc, xi0 = tank()
-    ekf_R = max(R_wn, R_FLOOR) * np.eye(2)
+    ekf_R = (max(R_wn, R_FLOOR) if R_kf is None else R_kf) * np.eye(2)
     if name in ("SU", "NMPC-SF"):
         return StictionUnawareMPC(proc, N=N, x0=xi0, u0=CHI0, ekf_R=ekf_R, **TUNING[name])
     law = HeStiction([fs_hat, 0.0], [fd_hat, 0.0], M)
@@ -74,16 +80,17 @@ def controller(name, R_wn=0.0, fs_hat=FS, fd_hat=FD):
     if name == "SE":
         return StictionEmbeddingMPC(proc, law, N=N, x0=np.r_[CHI0, xi0], u0=CHI0,
                                     ekf_R=ekf_R, warm_start="four_move", Nb=NB_STUDY,
-                                    **TUNING["SE"])
+                                    solver=SE_SOLVER, **TUNING["SE"])
     raise ValueError(f"controller must be NMPC-SF, SU, SI or SE (got {name!r})")
 
 
-def run(name, R_wn=0.0, seed=0, fs_hat=FS, fd_hat=FD, scale=1.0, progress=False):
+def run(name, R_wn=0.0, seed=0, fs_hat=FS, fd_hat=FD, scale=1.0, progress=False,
+        R_kf=None):
     """Closed loop of one formulation on the tank (NMPC-SF on healthy valves)."""
     _, xi0 = tank()
     sp = setpoint_schedule(scale=scale)
     pl = plant(0.0, 0.0) if name == "NMPC-SF" else plant()
-    return closed_loop(pl, controller(name, R_wn, fs_hat, fd_hat), sp, np.r_[CHI0, xi0],
+    return closed_loop(pl, controller(name, R_wn, fs_hat, fd_hat, R_kf), sp, np.r_[CHI0, xi0],
                        v_cov=R_wn if R_wn > 0 else None, seed=seed, progress=progress)
 
 

@@ -36,3 +36,10 @@ def box(expr, lo, hi):
     pick = (lambda i: expr[i]) if expr.ndim == 1 else (lambda i: expr[:, i])
     i, j = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
     return ([pick(i) >= lo[i]] if len(i) else []) + ([pick(j) <= hi[j]] if len(j) else [])
+
+
+def assign(param, value):
+    """Set a Parameter's value without cvxpy's attribute check: for the per-step model
+    Parameters set each sample (150 for the tank at N = 50), whose values come from
+    our own model code with the Parameter's shape; the check cost 8 ms a sample."""
+    param.save_value(np.asarray(value, float).reshape(param.shape))

@@ -12,7 +12,9 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["CompiledQP", "SolverError", "QPResult"]
+__all__ = ["CompiledQP", "SolverError", "QPResult", "SOLVERS"]
+
+SOLVERS = ("auto", "osqp", "clarabel", "daqp", "cvxpy")
 
 
 class SolverError(RuntimeError):
@@ -35,6 +37,11 @@ _STATUS = {"solved": "optimal", "Solved": "optimal", "optimal": "optimal",
            "optimal_inaccurate": "optimal_inaccurate"}
 
 
+def _status(raw):
+    """cvxpy's word for a solver's status (a fallback's note kept in raw_status)."""
+    return _STATUS[raw.split(" (after")[0]]
+
+
 class CompiledQP:
     """Solve a DPP quadratic program repeatedly with new Parameter values.
 
@@ -42,28 +49,41 @@ class CompiledQP:
     ----------
     problem : cvxpy.Problem
         A DPP problem (``problem.is_dpp()``); refused otherwise.
-    solver : {"auto", "osqp", "clarabel", "cvxpy"}, default "auto"
+    solver : {"auto", "osqp", "clarabel", "daqp", "qpsolvers:<name>", "cvxpy"}, default "auto"
         ``"osqp"``/``"clarabel"`` solve the compiled data directly (persistent OSQP
         workspace updated with ``update``; Clarabel with its data updates);
-        ``"cvxpy"`` calls ``problem.solve`` (the reference path). ``"auto"`` picks OSQP
+        ``"daqp"`` eliminates the equality rows onto the `keep` variables and solves
+        the dense rest with DAQP, warm-started while only the bounds change
+        (:mod:`.condensed`); ``"qpsolvers:<name>"`` gives that condensed problem to any
+        solver of qpsolvers (cold starts); ``"cvxpy"`` calls ``problem.solve`` (the
+        reference path).
+        ``"auto"`` picks OSQP
         when P and A do not depend on the Parameters (its factorization and warm start
         carry over: 1.95 ms a sample for the linear MPC at N = 50 against 2.5 ms with
         Clarabel) and Clarabel otherwise (new matrices each sample, where an
         interior-point method needs no warm start).
     solver_opts : dict, optional
-        Passed to the solver (OSQP settings, Clarabel settings, or ``problem.solve``).
+        Passed to the solver (OSQP, Clarabel or DAQP settings, or ``problem.solve``).
+    keep : list of cvxpy.Variable, optional
+        For the condensed solvers: the decision variables (inputs, mode variables, slacks); every
+        other variable in an equality constraint is eliminated.
 
     After :meth:`solve`, the Variables of `problem` hold the solution, as after
     ``problem.solve()``.
     """
 
-    def __init__(self, problem, solver="auto", solver_opts=None):
+    def __init__(self, problem, solver="auto", solver_opts=None, keep=None):
         if not problem.is_dpp():
             raise ValueError("problem must be DPP (is_dpp() is False)")
-        if solver not in ("auto", "osqp", "clarabel", "cvxpy"):
-            raise ValueError(f"solver must be 'auto', 'osqp', 'clarabel' or 'cvxpy' "
-                             f"(got {solver!r})")
+        condensed = solver == "daqp" or str(solver).startswith("qpsolvers:")
+        if solver not in SOLVERS and not condensed:
+            raise ValueError(f"solver must be one of {', '.join(map(repr, SOLVERS))} "
+                             f"or 'qpsolvers:<name>' (got {solver!r})")
+        if condensed and not keep:
+            raise ValueError(f"solver {solver!r} needs keep: the Variables that stay "
+                             "decision variables after the equality rows are eliminated")
         self.problem, self.solver = problem, solver
+        self._condensed = False
         self.opts = dict(solver_opts or {})
         self.params = problem.parameters()
         self._solver_obj = None
@@ -100,8 +120,24 @@ class CompiledQP:
         TP = sp.csr_matrix(pp.P) if pp.P is not None else sp.csr_matrix((n * n, self.n_theta + 1))
         self._P_pat, self._TP = self._pattern(TP, n, n, upper=True)
         self._fixed = self._TA[:, :-1].nnz == 0 and self._TP[:, :-1].nnz == 0
+        # Parameters that enter P or A (the others change only vectors)
+        in_mats = (self._TA[:, :-1].getnnz(axis=0) + self._TP[:, :-1].getnnz(axis=0)) > 0
+        self._in_mats = {p.id: bool(in_mats[c:c + p.size].any()) for p, c in self._theta_index}
+        self._th = None
+        self.x = None
         if solver == "auto":
             self.solver = "osqp" if self._fixed else "clarabel"
+        if condensed:
+            from .condensed import CondensedQP
+            cols = np.zeros(n, bool)
+            for v in keep:
+                c = pp.var_id_to_col[v.id]
+                cols[c:c + v.size] = True
+            self._fallback = None
+            self._solver_obj = CondensedQP(self.n_eq, n, cols, self._A_pat,
+                                           self._solve_fallback, self.opts,
+                                           backend=solver.split(":", 1)[-1])
+            self._condensed = True
         self._check_against_cvxpy()
 
     @staticmethod
@@ -142,22 +178,39 @@ class CompiledQP:
             th[c:c + p.size] = np.asarray(p.value, float).ravel(order="F")
         return th
 
-    def _data(self, theta=None):
+    def _mats(self, th1):
+        """(P, A) at theta1 (upper-triangular P), computed once when they are fixed."""
+        if self._fixed and getattr(self, "_PA_fixed", None) is not None:
+            return self._PA_fixed
+        A = self._A_pat.copy()
+        A.data = self._TA @ th1
+        P = self._P_pat.copy()
+        P.data = self._TP @ th1
+        if self._fixed:
+            self._PA_fixed = (P, A)
+        return P, A
+
+    def _data(self, theta=None, mats=None):
         th1 = np.append(self._theta() if theta is None else theta, 1.0)
         qd = self._Tq @ th1
-        if self._fixed and getattr(self, "_PA", None) is not None:
-            P, A = self._PA                      # fixed matrices: computed once
-        else:
-            A = self._A_pat.copy()
-            A.data = self._TA @ th1
-            P = self._P_pat.copy()
-            P.data = self._TP @ th1
-            if self._fixed:
-                self._PA = (P, A)
+        P, A = self._mats(th1) if mats is None else mats
         return P, A, qd[:-1], float(qd[-1]), self._Tb @ th1
 
-    def solve(self):
+    def solve(self, values=None, refresh=True, write=True):
         """Solve with the current Parameter values; returns a :class:`QPResult`.
+
+        Parameters
+        ----------
+        values : dict {Parameter: value}, optional
+            Values used for this solve in place of those Parameters' own (which are
+            left as they are): a branch and bound's node bounds.
+        refresh : bool, default True
+            Read every Parameter's value. False reuses the values read at the last
+            refreshed solve (the caller guarantees no Parameter changed since), so
+            only `values` are new: cheap node re-solves.
+        write : bool, default True
+            Store the solution in the problem's Variables (else read it with
+            :meth:`value`).
 
         Raises
         ------
@@ -166,23 +219,54 @@ class CompiledQP:
         """
         t0 = time.perf_counter()
         if self.solver == "cvxpy":
-            try:
-                self.problem.solve(**{"canon_backend": cp.SCIPY_CANON_BACKEND,
-                                      **self.opts})
-            except cp.error.SolverError as exc:
-                raise SolverError(str(exc)) from exc
-            status = self.problem.status
-            if status not in ("optimal", "optimal_inaccurate"):
-                raise SolverError(f"cvxpy returned status {status!r}")
-            return QPResult(_STATUS[status], float(self.problem.value),
-                            time.perf_counter() - t0, -1, status)
-        P, A, q, d, b = self._data()
-        x, status, iters = (self._solve_osqp if self.solver == "osqp"
-                            else self._solve_clarabel)(P, A, q, b)
-        for v, c in self._vars:
-            v.value = x[c:c + v.size].reshape(v.shape, order="F")
-        obj = float(0.5 * x @ (P @ x + P.T @ x - P.diagonal() * x) + q @ x + d)
-        return QPResult(_STATUS[status], obj, time.perf_counter() - t0, iters, status)
+            return self._solve_cvxpy(values, t0)
+        if refresh or self._th is None:
+            self._th = self._theta()
+            self._base_mats = self._mats(np.append(self._th, 1.0))
+        th, mats = self._th, self._base_mats
+        if values:
+            th = th.copy()
+            for p, v in values.items():
+                c = self._pp.param_id_to_col[p.id]
+                th[c:c + p.size] = np.asarray(v, float).ravel(order="F")
+                if self._in_mats[p.id]:
+                    mats = None
+        P, A, q, d, b = self._data(th, mats)
+        if self._condensed:
+            x, status, iters, obj = self._solver_obj.solve(P, A, q, d, b)
+        else:
+            x, status, iters = (self._solve_osqp if self.solver == "osqp"
+                                else self._solve_clarabel)(P, A, q, b)
+            obj = float(0.5 * x @ (P @ x + P.T @ x - P.diagonal() * x) + q @ x + d)
+        self.x = x
+        if write:
+            for v, c in self._vars:
+                v.value = x[c:c + v.size].reshape(v.shape, order="F")
+        return QPResult(_status(status), obj, time.perf_counter() - t0, iters, status)
+
+    def value(self, var):
+        """A Variable's value at the last solution (also when ``write=False``)."""
+        if self.solver == "cvxpy":
+            return var.value
+        c = self._pp.var_id_to_col[var.id]
+        return self.x[c:c + var.size].reshape(var.shape, order="F")
+
+    def _solve_cvxpy(self, values, t0):
+        saved = {p: p.value for p in (values or {})}
+        try:
+            for p, v in (values or {}).items():
+                p.value = v
+            self.problem.solve(**{"canon_backend": cp.SCIPY_CANON_BACKEND, **self.opts})
+        except cp.error.SolverError as exc:
+            raise SolverError(str(exc)) from exc
+        finally:
+            for p, v in saved.items():
+                p.value = v
+        status = self.problem.status
+        if status not in ("optimal", "optimal_inaccurate"):
+            raise SolverError(f"cvxpy returned status {status!r}")
+        return QPResult(_STATUS[status], float(self.problem.value),
+                        time.perf_counter() - t0, -1, status)
 
     def _solve_osqp(self, P, A, q, b):
         import osqp
@@ -209,6 +293,14 @@ class CompiledQP:
             raise SolverError(f"OSQP returned status {status!r}")
         return res.x, status, res.info.iter
 
+    def _solve_fallback(self, P, A, q, b):
+        """Clarabel on the full data, with its own workspace (DAQP's fallback)."""
+        main, self._solver_obj = self._solver_obj, self._fallback
+        try:
+            return self._solve_clarabel(P, A, q, b)
+        finally:
+            self._fallback, self._solver_obj = self._solver_obj, main
+
     def _solve_clarabel(self, P, A, q, b):
         import clarabel
         ne = self.n_eq
@@ -218,7 +310,7 @@ class CompiledQP:
         if self._solver_obj is None:
             settings = clarabel.DefaultSettings()
             settings.verbose = False
-            for k, v in self.opts.items():
+            for k, v in (self.opts if self.solver == "clarabel" else {}).items():
                 setattr(settings, k, v)
             self._solver_obj = clarabel.DefaultSolver(Pm, q, sp.csc_matrix(Am), b, cones,
                                                       settings)

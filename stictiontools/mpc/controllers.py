@@ -77,10 +77,12 @@ class OffsetFreeMPC:
         n = model.n
         QN = 100.0 * np.eye(n) if QN is None else QN
         self.ekf = EKF(model, x0, Q=ekf_Q, R=ekf_R, P0=ekf_P0)
+        # the target's equalities do not fix x (a valve at rest): no condensing there
+        condensed = solver == "daqp" or str(solver).startswith("qpsolvers:")
+        tsolver, topts = ("auto", None) if condensed else (solver, solver_opts)
         self.target = TargetOptimizer(_target_model or model, Qss, Rss, u_min=u_min,
-                                      u_max=u_max,
-                                      y_min=y_min, y_max=y_max, solver=solver,
-                                      solver_opts=solver_opts,
+                                      u_max=u_max, y_min=y_min, y_max=y_max,
+                                      solver=tsolver, solver_opts=topts,
                                       extra_constraints=target_constraints)
         self.dynamic = DynamicOptimizer(model, N, Q, R, S, QN, Qs, u_min=u_min,
                                         u_max=u_max, du_min=du_min, du_max=du_max,
@@ -287,7 +289,9 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         new valve target (scenario 2 of Figure 12).
     miqp : {"bnb", "scip"}, default "bnb"
         Our branch and bound over the modes on the compiled convex-hull relaxation
-        (Clarabel nodes), or SCIP through cvxpy (open-source reference).
+        (node QPs condensed and solved by DAQP by default; ``solver="clarabel"`` for
+        the sparse interior-point nodes), or SCIP through cvxpy (open-source
+        reference).
     time_limit : float, default 4.0
         Seconds per solve, below the sample time; the best incumbent (checked through
         the valve law) is used when it is reached, and the status says so.
@@ -333,6 +337,13 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         band = np.where(fs > 0, a * fs, np.inf)
         kwargs.setdefault("du_min", -band)
         kwargs.setdefault("du_max", band)
+        # bounds of the first move, for _center_first_move
+        m_ = len(fs)
+        self._box = [np.broadcast_to(np.asarray(kwargs.get(k, v), float), (m_,))
+                     for k, v in (("u_min", 0.0), ("u_max", 100.0),
+                                  ("du_min", -np.inf), ("du_max", np.inf))]
+        self._stick_band = fs - EPS
+        self._free_first = cost == "revised"
 
         def at_rest(x, u):          # (22): the sticky valves do not move at the target
             return [cp.abs(u[sticky] - x[sticky]) <= fs[sticky] - EPS] if len(sticky) else []
@@ -348,7 +359,9 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
                                          **(opts or {}))
         else:
             kwargs["solver_opts"] = opts
-            kwargs.setdefault("solver", "clarabel")
+            # node QPs: condensed, DAQP warm-started from node to node (benchmarks/se_mpc.py:
+            # 0.23-0.94x Clarabel's time on the tank, 0.45-0.54x on the SISO plant)
+            kwargs.setdefault("solver", "daqp")
         self._model_at_rest = _AtRest(model)
         super().__init__(model, N, Q, x0, u0, Qs=Qs, target_constraints=at_rest,
                          _dynamics=self._dyn, _target_model=self._model_at_rest,
@@ -426,10 +439,38 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         else:
             X, U, res = self.dynamic.solve(x, self.v_prev, x_ss, u_ss)
             status, self._nodes = res.status, 0
+        if self._free_first:
+            U = self._center_first_move(U, X, x[:m])
         # the plan must be what the valve law does with it
         chi = law.simulate(U, x[:m]) if m > 1 else law.simulate(U[:, 0], x[0])[:, None]
         self._mismatch = float(np.abs(chi - X[1:, :m]).max())
         return U, status
+
+    def _center_first_move(self, U, X, chi_prev):
+        """Among the optimal plans, the one whose first move keeps a valve planned to
+        stick at its position.
+
+        The revised cost (25) does not weigh u, so while a valve sticks its input may
+        lie anywhere in the stick band that keeps the rest of the plan feasible: the
+        optimum is not unique, and which point a solver returns decides what a valve
+        with a larger fS than modelled does (an active-set solver picks the band edge,
+        where such a valve slips; an interior-point solver the middle). Here u_0 of
+        such a valve moves to chi_{-1}, or as near as the bounds on u, Delta u (from
+        u_prev and to u_1) and the band allow: the cost and the plan's feasibility
+        are unchanged."""
+        U = U.copy()
+        u_min, u_max, du_min, du_max = self._box
+        for j in self.sticky:
+            if abs(X[1, j] - chi_prev[j]) > 1e-9:          # a slip: u_0 sets chi_0
+                continue
+            c, b = chi_prev[j], self._stick_band[j]
+            left = max(u_min[j], c - b, self.v_prev[j] + du_min[j],
+                       U[1, j] - du_max[j] if len(U) > 1 else -np.inf)
+            right = min(u_max[j], c + b, self.v_prev[j] + du_max[j],
+                        U[1, j] - du_min[j] if len(U) > 1 else np.inf)
+            if left <= right:
+                U[0, j] = min(max(c, left), right)
+        return U
 
     def _extra_info(self):
         return dict(valve_mismatch=self._mismatch, nodes=self._nodes)

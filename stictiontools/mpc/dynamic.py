@@ -9,7 +9,7 @@ import cvxpy as cp
 import numpy as np
 
 from .._checks import as_int
-from ._qp import bounds, box, factor
+from ._qp import assign, bounds, box, factor
 from .compiled import CompiledQP
 
 __all__ = ["DynamicOptimizer", "AffineDynamics", "shifted"]
@@ -57,8 +57,9 @@ class AffineDynamics:
         for i in range(self.N):
             Fx, Fu, _ = m.jacobians(x, U[i], d)
             x_next = m.f(x, U[i], d)
-            self.A[i].value, self.B[i].value = Fx, Fu
-            self.c[i].value = x_next - Fx @ x - Fu @ U[i]
+            assign(self.A[i], Fx)
+            assign(self.B[i], Fu)
+            assign(self.c[i], x_next - Fx @ x - Fu @ U[i])
             x = x_next
 
 
@@ -148,7 +149,9 @@ class DynamicOptimizer:
                 cons.append(Y[:, j] <= yhi[j] + self.eps)
             cost += rho_y * (self.eps + cp.square(self.eps))
         self.problem = cp.Problem(cp.Minimize(cost), cons)
-        self.qp = CompiledQP(self.problem, solver, solver_opts)
+        keep = [U] + ([self.eps] if self.eps is not None else []) + list(
+            getattr(self.dynamics, "keep", []))
+        self.qp = CompiledQP(self.problem, solver, solver_opts, keep=keep)
 
     def solve(self, x0, u_prev, x_ss, u_ss):
         """Optimal plan from x0 (call ``dynamics.update`` first).

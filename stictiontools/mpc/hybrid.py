@@ -17,6 +17,7 @@ import cvxpy as cp
 import numpy as np
 
 from .._checks import as_int
+from ._qp import assign
 from .dynamic import shifted
 
 __all__ = ["HybridValveDynamics", "ModeBranchAndBound", "EPS"]
@@ -79,6 +80,11 @@ class HybridValveDynamics:
         else:
             self.c = cp.Parameter(n, name="c")
 
+    @property
+    def keep(self):
+        """Decision variables besides the inputs (for a condensing QP solver)."""
+        return [self.d_up, self.d_dn, self.z_up, self.z_dn] if len(self.sticky) else []
+
     def free(self):
         """Relaxed mode: every mode variable in [0, 1]."""
         for p, v in ((self.lo_up, 0.0), (self.lo_dn, 0.0), (self.hi_up, 1.0), (self.hi_dn, 1.0)):
@@ -98,10 +104,11 @@ class HybridValveDynamics:
             du, dd, zu, zd = self.d_up, self.d_dn, self.z_up, self.z_dn
             ones = np.ones((Nb, 1))
             fs_, fd_, M_ = (ones @ v[None, :] for v in (fs, fd, M))
+            # |r| <= c written as two rows: abs() would add a variable per entry
+            r, c = e - zu - zd, cp.multiply(fs_ - self.eps, 1 - du - dd)
             cons += [cp.multiply(fs_ + self.eps, du) <= zu, zu <= E * du,
                      -E * dd <= zd, zd <= -cp.multiply(fs_ + self.eps, dd),
-                     cp.abs(e - zu - zd) <= cp.multiply(fs_ - self.eps, 1 - du - dd),
-                     du + dd <= 1,
+                     r <= c, -r <= c, du + dd <= 1,
                      chi[:Nb, S] - chi_prev[:Nb, S]
                      == cp.multiply(M_, zu - cp.multiply(fd_, du))
                      + cp.multiply(M_, zd + cp.multiply(fd_, dd))]
@@ -110,7 +117,7 @@ class HybridValveDynamics:
             if Nb < N:
                 rest = U[Nb:, S] - chi_prev[Nb:, S]
                 band = np.ones((N - Nb, 1)) @ (fs - self.eps)[None, :]
-                cons += [chi[Nb:, S] == chi_prev[Nb:, S], cp.abs(rest) <= band]
+                cons += [chi[Nb:, S] == chi_prev[Nb:, S], rest <= band, -rest <= band]
         xi = X[:, m:]
         if self.ltv:
             cons += [xi[i + 1] == self.A[i] @ xi[i] + self.B[i] @ chi[i] + self.c[i]
@@ -132,8 +139,9 @@ class HybridValveDynamics:
             chi = self.model.valve.step(chi, U[i])
             A, B = proc.jacobians(xi, chi + d)
             xi_next = proc.f(xi, chi + d)
-            self.A[i].value, self.B[i].value = A, B
-            self.c[i].value = xi_next - A @ xi - B @ chi
+            assign(self.A[i], A)
+            assign(self.B[i], B)
+            assign(self.c[i], xi_next - A @ xi - B @ chi)
             xi = xi_next
 
     def modes(self):
@@ -177,26 +185,29 @@ class ModeBranchAndBound:
         self.slip_cost = np.zeros(ms) if slip_cost is None else np.broadcast_to(
             np.asarray(slip_cost, float), (ms,))
 
-    def _set(self, fixed):
+    def _bounds(self, fixed):
+        """Mode-bound Parameter values of a node (free pairs in [0, 1])."""
         d = self.dyn
         lo_up, hi_up = np.zeros(d.lo_up.shape), np.ones(d.hi_up.shape)
         lo_dn, hi_dn = np.zeros(d.lo_dn.shape), np.ones(d.hi_dn.shape)
         for (i, j), mode in fixed.items():
             lo_up[i, j] = hi_up[i, j] = float(mode == 1)
             lo_dn[i, j] = hi_dn[i, j] = float(mode == -1)
-        d.lo_up.value, d.hi_up.value, d.lo_dn.value, d.hi_dn.value = lo_up, hi_up, lo_dn, hi_dn
+        return {d.lo_up: lo_up, d.hi_up: hi_up, d.lo_dn: lo_dn, d.hi_dn: hi_dn}
 
-    def _relax(self, fixed):
+    def _relax(self, fixed, extra=None):
         """Bound, plan and mode values of a node; None when infeasible."""
         from .compiled import SolverError
-        self._set(fixed)
+        qp, o, d = self.opt.qp, self.opt, self.dyn
         self.nodes += 1
         try:
-            res = self.opt.qp.solve()
+            # the Parameters other than the node's bounds were read by the first node
+            res = qp.solve({**self._bounds(fixed), **(extra or {})},
+                           refresh=self.nodes == 1, write=False)
         except SolverError:
             return None
-        return (res.objective, self.opt.X.value.copy(), self.opt.U.value.copy(),
-                self.dyn.d_up.value.copy(), self.dyn.d_dn.value.copy())
+        return (res.objective, qp.value(o.X).copy(), qp.value(o.U).copy(),
+                qp.value(d.d_up).copy(), qp.value(d.d_dn).copy())
 
     def _cheap(self, fixed):
         slips = sum(self.slip_cost[j] for (i, j), mode in fixed.items() if mode)
@@ -215,9 +226,7 @@ class ModeBranchAndBound:
         self.rest_bound = 0.0
         qs = self.opt.qs_scale
         if qs is not None and np.any(self.slip_cost > 0):
-            qs.value = 0.0                       # everything but the valve-rate term
-            node = self._relax({})
-            qs.value = 1.0
+            node = self._relax({}, {qs: 0.0})    # everything but the valve-rate term
             if node is None:                     # the relaxation is infeasible: so is all
                 return None, None, None, dict(status="infeasible", nodes=self.nodes,
                                               time=time.perf_counter() - t0)

@@ -1,0 +1,213 @@
+"""A compiled QP condensed onto its decision variables and solved by a dense active set.
+
+The equality rows A_eq x + b_eq = 0 of an MPC QP (the model (9)-(11) and cvxpy's own
+auxiliary definitions) fix the states given the inputs: x = T w + t0. What is left,
+min 1/2 w'Hw + f'w s.t. C w >= l, is small and dense (about 100 variables for the tank
+at N = 50), and within one sample of the branch and bound only l changes from node to
+node, so DAQP re-solves it from the previous active set in about a millisecond.
+Any other solver qpsolvers knows can take the condensed problem instead (cold starts).
+"""
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+__all__ = ["CondensedQP"]
+
+#: DAQP exit flags that are not an optimum (its documentation)
+_FLAGS = {2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
+          -4: "iteration limit", -5: "nonconvex", -6: "initial point overdetermined",
+          -7: "time limit"}
+
+
+class CondensedQP:
+    """Eliminate the dependent variables of a compiled QP and solve the rest densely.
+
+    Parameters
+    ----------
+    n_eq : int
+        Number of equality rows (cvxpy's zero cone, first in A).
+    nx : int
+        Number of variables of the compiled problem.
+    keep : ndarray of bool (nx,)
+        Columns that stay decision variables. Every other column that appears in an
+        equality row is eliminated, and those must be as many as the equality rows.
+    pattern : scipy.sparse matrix
+        Pattern of [A_eq; A_in] (to check the split once).
+    fallback : callable ``(P, A, q, b) -> (x, status, iterations)``
+        Solver of the uncondensed problem for the nodes where DAQP stops without an
+        answer (iteration limit, cycling); counted in :attr:`fallbacks`.
+    settings : dict, optional
+        Solver settings (DAQP: ``primal_tol``, ``iter_limit`` (default 1000), ...).
+    backend : str, default "daqp"
+        ``"daqp"`` (warm-started workspace) or a solver name of
+        ``qpsolvers.solve_qp`` (``"osqp"``, ``"clarabel"``, ``"highs"``, ...).
+    """
+
+    def __init__(self, n_eq, nx, keep, pattern, fallback, settings=None, backend="daqp"):
+        if backend == "daqp":
+            import daqp                  # an import error here names the missing package
+            self._daqp = daqp
+        else:
+            import qpsolvers
+            if backend not in qpsolvers.available_solvers:
+                from .compiled import SolverError
+                raise SolverError(f"qpsolvers has no solver {backend!r} installed "
+                                  f"(available: {', '.join(qpsolvers.available_solvers)})")
+        self.backend = backend
+        self.ne, self.nx = n_eq, nx
+        in_eq = np.zeros(nx, bool)
+        in_eq[np.unique(sp.csr_matrix(pattern)[:n_eq].indices)] = True
+        dep = in_eq & ~np.asarray(keep, bool)
+        self.dep, self.free = np.flatnonzero(dep), np.flatnonzero(~dep)
+        if len(self.dep) != n_eq:
+            raise ValueError(f"condensing needs as many eliminated variables as equality "
+                             f"rows: {len(self.dep)} variables for {n_eq} rows (pass "
+                             f"the decision variables as keep)")
+        self.settings = ({"iter_limit": 1000} if backend == "daqp" else {}) | dict(settings or {})
+        self.fallback, self.fallbacks = fallback, 0
+        self._A = self._P = self._vec = None    # data of the current condensation
+        self._Ain = self._Aobj = self._Pobj = None
+        self.model = None
+
+    def _eliminate(self, A):
+        """T, t0's factor and the condensed constraint rows: depend on A only."""
+        ne, free, dep = self.ne, self.free, self.dep
+        Aeq, Ain = A[:ne].tocsc(), A[ne:].tocsr()
+        T = np.zeros((self.nx, len(free)))
+        T[free, np.arange(len(free))] = 1.0
+        self._lu = None
+        if ne:
+            try:
+                self._lu = spla.splu(Aeq[:, dep].tocsc())
+            except RuntimeError as exc:           # singular: the states are not fixed
+                from .compiled import SolverError
+                raise SolverError(f"condensing: the equality rows do not fix the "
+                                  f"eliminated variables ({exc})") from exc
+            T[dep] = -self._lu.solve(Aeq[:, free].toarray())
+        self._T = T
+        if self._Ain is None or not np.array_equal(Ain.data, self._Ain.data):
+            self._group_rows(Ain)
+        self._Ain = Ain
+        C = self._Ain_g @ T
+        live = np.abs(C).max(axis=1) > 0 if C.size else np.zeros(self._ng, bool)
+        self._live, self._dead = np.flatnonzero(live), np.flatnonzero(~live)
+        self._C = np.ascontiguousarray(C[live])
+
+    def _group_rows(self, Ain):
+        """Group the rows a'x + b >= 0 by direction: cvxpy writes lo <= a'x <= hi as
+        two opposite rows, and a fixed mode as two that are both active; DAQP takes one
+        two-sided row (the degenerate pair made it cycle). The inequality rows of the
+        MPC do not change from sample to sample, so this runs once."""
+        scale = abs(Ain).max(axis=1).toarray().ravel()
+        if np.any(scale == 0):
+            raise ValueError("condensing: an inequality row has no variables")
+        D = sp.diags(1.0 / scale) @ Ain
+        D.sort_indices()
+        sign = np.sign(D.data[D.indptr[:-1]])        # of each row's first entry
+        keys = {}
+        group = np.empty(D.shape[0], int)
+        for i in range(D.shape[0]):
+            lo, hi = D.indptr[i], D.indptr[i + 1]
+            key = (D.indices[lo:hi].tobytes(), np.round(D.data[lo:hi] * sign[i], 12).tobytes())
+            group[i] = keys.setdefault(key, len(keys))
+        rep = np.zeros(len(keys), int)
+        rep[group[::-1]] = np.arange(D.shape[0])[::-1]   # first row of each group
+        self._Ain_g = sp.diags(sign[rep]) @ D[rep]       # a'x of each group
+        self._group, self._gscale, self._ng = group, scale * sign, len(keys)
+
+    def _bounds(self, lo):
+        """(lower, upper) of the grouped rows a'w from the one-sided bounds lo."""
+        lo = lo / np.abs(self._gscale)
+        L, U = np.full(self._ng, -np.inf), np.full(self._ng, np.inf)
+        pos = self._gscale > 0
+        np.maximum.at(L, self._group[pos], lo[pos])
+        np.minimum.at(U, self._group[~pos], -lo[~pos])
+        return L, U
+
+    def _hessian(self, P):
+        self._Pf = (P + P.T - sp.diags(P.diagonal())).tocsr()
+        H = self._T.T @ (self._Pf @ self._T)
+        self._H = 0.5 * (H + H.T)
+
+    def _vectors(self, q, d, b):
+        t0 = np.zeros(self.nx)
+        if self.ne:
+            t0[self.dep] = -self._lu.solve(b[:self.ne])
+        Pt = self._Pf @ t0
+        self._t0 = t0
+        self._f = self._T.T @ (Pt + q)
+        self._c = float(0.5 * t0 @ Pt + q @ t0 + d)
+        self._Ain_t0 = self._Ain @ t0
+
+    def solve(self, P, A, q, d, b):
+        """Optimum of the compiled QP; returns (x, status, iterations, objective)."""
+        from .compiled import SolverError
+        new_A = self._A is None or not (A is self._Aobj or np.array_equal(A.data, self._A))
+        self._Aobj = A
+        if new_A:
+            self._eliminate(A)
+            self._A = A.data.copy()
+        new_P = new_A or not (P is self._Pobj or np.array_equal(P.data, self._P))
+        self._Pobj = P
+        if new_P:
+            self._hessian(P)
+            self._P, self.model = P.data.copy(), None
+        vec = (q, d, b[:self.ne])
+        new_f = new_P or not (np.array_equal(q, self._vec[0]) and d == self._vec[1]
+                              and np.array_equal(vec[2], self._vec[2]))
+        if new_f:
+            self._vectors(q, d, b)
+            self._vec = (q.copy(), d, vec[2].copy())
+        L, U = self._bounds(-(self._Ain_t0 + b[self.ne:]))
+        if np.any(L > U + 1e-9 * (1 + np.abs(L))):
+            raise SolverError("condensed QP: infeasible (crossed bounds)")
+        # rows the decision variables cannot move: 0 must lie within their bounds
+        dead = self._dead
+        if len(dead) and (L[dead].max() > 1e-9 or U[dead].min() < -1e-9):
+            raise SolverError("condensed QP: infeasible (a constraint on eliminated variables "
+                              "only is violated)")
+        L, U = L[self._live], np.maximum(U, L)[self._live]
+        if self.backend != "daqp":
+            return self._solve_qpsolvers(L, U)
+        if self.model is None:
+            self.model = self._daqp.Model()
+            s = dict(self.model.settings)
+            s.update(self.settings)
+            self.model.settings = s
+            flag, _ = self.model.setup(self._H, self._f, self._C, U, L)
+            if flag < 0:
+                self.model = None
+                raise SolverError(f"DAQP setup failed (exit flag {flag})")
+        else:
+            self.model.update(f=self._f if new_f else None, bupper=U, blower=L)
+        w, _, flag, info = self.model.solve()
+        if flag != 1:
+            self.model = None              # start the next solve from scratch
+            if flag == -1:
+                raise SolverError("DAQP returned infeasible (-1)")
+            # a rare degenerate node (cycling, iteration limit): the interior point
+            # method on the uncondensed data, the documented fallback
+            x, status, iters = self.fallback(P, A, q, b)
+            self.fallbacks += 1
+            obj = float(0.5 * x @ (P @ x + P.T @ x - P.diagonal() * x) + q @ x + d)
+            return x, f"{status} (after DAQP {_FLAGS.get(flag, flag)})", iters, obj
+        x = self._T @ w + self._t0
+        obj = float(0.5 * w @ (self._H @ w) + self._f @ w + self._c)
+        return x, "optimal", int(info["iterations"]), obj
+
+    def _solve_qpsolvers(self, L, U):
+        from qpsolvers import dense_solvers, solve_qp, sparse_solvers
+
+        from .compiled import SolverError
+        up, lo = np.isfinite(U), np.isfinite(L)
+        G = np.vstack([self._C[up], -self._C[lo]])
+        h = np.concatenate([U[up], -L[lo]])
+        H = self._H
+        if self.backend in sparse_solvers and self.backend not in dense_solvers:
+            H, G = sp.csc_matrix(H), sp.csc_matrix(G)
+        w = solve_qp(H, self._f, G, h, solver=self.backend, **self.settings)
+        if w is None:
+            raise SolverError(f"qpsolvers/{self.backend} found no solution")
+        x = self._T @ w + self._t0
+        obj = float(0.5 * w @ (self._H @ w) + self._f @ w + self._c)
+        return x, "optimal", -1, obj
