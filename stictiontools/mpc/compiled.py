@@ -70,6 +70,24 @@ class CompiledQP:
 
     After :meth:`solve`, the Variables of `problem` hold the solution, as after
     ``problem.solve()``.
+
+    Examples
+    --------
+    A two-step MPC of x+ = 0.9 x + u with |u| <= 1, compiled once and re-solved for a
+    new initial state; condensed onto u (the states are eliminated) for DAQP:
+
+    >>> import cvxpy as cp, numpy as np
+    >>> x, u = cp.Variable(3), cp.Variable(2)
+    >>> x0 = cp.Parameter(value=2.0)
+    >>> prob = cp.Problem(cp.Minimize(cp.sum_squares(x) + cp.sum_squares(u)),
+    ...                   [x[0] == x0, x[1:] == 0.9 * x[:-1] + u, cp.abs(u) <= 1])
+    >>> qp = CompiledQP(prob, "daqp", keep=[u])
+    >>> x0.value = 10.0
+    >>> res = qp.solve()
+    >>> res.status, np.round(u.value, 3).tolist()
+    ('optimal', [-1.0, -1.0])
+    >>> bool(np.isclose(res.objective, CompiledQP(prob, "clarabel").solve().objective))
+    True
     """
 
     def __init__(self, problem, solver="auto", solver_opts=None, keep=None):
