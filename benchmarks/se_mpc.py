@@ -4,8 +4,9 @@ Quadruple tank (valve 1 sticky, fS = 6, fD = 2; N = 50, Ts = 5, Section 4.2 tuni
 revised cost (25), four-move warm start) and the SISO plant of Section 3.3 (N = 30),
 closed loop over set-point steps, optionally with output noise, for our branch and
 bound on Clarabel nodes ("bnb", the baseline of the ratios) or on condensed DAQP nodes
-("bnb-daqp"), and for SCIP via cvxpy, with several switching horizons Nb. HiGHS, CBC, GLPK_MI and SciPy's MILP cannot take
-the quadratic objective (MILP only) and are not reachable for this problem.
+("bnb-daqp"), and for SCIP via cvxpy, with several switching horizons Nb. HiGHS, CBC,
+GLPK_MI and SciPy's MILP cannot take the quadratic objective (MILP only) and are not
+reachable for this problem.
 
 Run: python benchmarks/se_mpc.py [--json] [--samples 100] [--solvers bnb bnb-daqp scip]
      [--Nb 3 5 10] [--noise 1e-3]
@@ -23,9 +24,9 @@ from stictiontools.simulate import closed_loop
 
 
 def _solver(spec):
-    """(miqp, node QP solver) of a benchmark solver name."""
-    return {"bnb": ("bnb", "clarabel"), "bnb-daqp": ("bnb", "daqp"),
-            "scip": ("scip", None)}[spec]
+    """Controller keywords (MIQP solver, node QP solver) of a benchmark solver name."""
+    return {"bnb": dict(miqp="bnb", solver="clarabel"),
+            "bnb-daqp": dict(miqp="bnb", solver="daqp"), "scip": dict(miqp="scip")}[spec]
 
 
 def tank_case(solver, Nb, L, noise):
@@ -34,12 +35,10 @@ def tank_case(solver, Nb, L, noise):
     plant = common.plant()
     sp = np.vstack([np.tile([12.0, 12.19], (20, 1)), np.tile([13.0, 13.0], (L, 1)),
                     np.tile([12.0, 12.19], (L, 1))])
-    miqp, qp = _solver(solver)
     se = StictionEmbeddingMPC(proc, HeStiction([6.0, 0.0], [2.0, 0.0]), N=common.N,
-                              x0=np.r_[chi0, xi0], u0=chi0, Nb=Nb, miqp=miqp,
-                              warm_start="four_move",
+                              x0=np.r_[chi0, xi0], u0=chi0, Nb=Nb, warm_start="four_move",
                               ekf_R=max(noise, common.R_FLOOR) * np.eye(2),
-                              **({"solver": qp} if qp else {}), **common.TUNING["SE"])
+                              **_solver(solver), **common.TUNING["SE"])
     return closed_loop(plant, se, sp, np.r_[chi0, xi0], v_cov=noise or None, seed=0), 5.0
 
 
@@ -50,11 +49,9 @@ def siso_case(solver, Nb, L, noise):
     Q = np.block([[np.eye(1), np.zeros((1, 3))], [np.zeros((3, 1)), Qxi]])
     z0 = np.r_[50.0, xi(50.0)]
     sp = np.r_[np.full(10, 50.0), np.full(L, 60.0), np.full(L, 55.0)][:, None]
-    miqp, qp = _solver(solver)
     se = StictionEmbeddingMPC(P, HeStiction(5.0, 2.0), N=30, Q=Q, QN=100 * Q,
-                              Qs=np.eye(1), x0=z0, u0=[50.0], Nb=Nb, miqp=miqp,
-                              warm_start="four_move", **({"solver": qp} if qp else {}),
-                              ekf_R=max(noise, 1e-4) * np.eye(1))
+                              Qs=np.eye(1), x0=z0, u0=[50.0], Nb=Nb, warm_start="four_move",
+                              ekf_R=max(noise, 1e-4) * np.eye(1), **_solver(solver))
     return closed_loop(hammerstein(valve(5.0, 2.0, dt=1.0, name="V"), P), se, sp, z0,
                        v_cov=noise or None, seed=0), 1.0
 

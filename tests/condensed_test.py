@@ -8,7 +8,7 @@ from stictiontools.mpc.compiled import CompiledQP, SolverError
 
 def mpc_problem(ltv, seed, N=8, n=3, m=2):
     """A small MPC QP: dynamics as equalities (Parameters in A, B when ltv), box and
-    rate bounds, a soft-free cost; returns (problem, params, U, draw)."""
+    rate bounds; returns (problem, the Parameter lo, U, draw(rng) for new values)."""
     rng = np.random.default_rng(seed)
     X, U = cp.Variable((N + 1, n), name="x"), cp.Variable((N, m), name="u")
     x0 = cp.Parameter(n, name="x0")
@@ -86,7 +86,7 @@ def test_fallback_on_iteration_limit_is_recorded():
     ref = CompiledQP(prob, "clarabel").solve()
     dq = CompiledQP(prob, "daqp", solver_opts=dict(iter_limit=1), keep=[U])
     res = dq.solve()
-    assert dq._solver_obj.fallbacks == 1
+    assert dq.fallbacks == 1
     assert "after DAQP iteration limit" in res.raw_status and res.status == "optimal"
     assert res.objective == pytest.approx(ref.objective, rel=1e-6)
 

@@ -12,13 +12,23 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["CompiledQP", "SolverError", "QPResult", "SOLVERS"]
+__all__ = ["CompiledQP", "SolverError", "Unfinished", "QPResult", "SOLVERS", "is_condensed"]
 
 SOLVERS = ("auto", "osqp", "clarabel", "daqp", "cvxpy")
 
 
+def is_condensed(solver):
+    """True for the solvers that take the problem condensed onto its decision
+    variables (:mod:`.condensed`): ``"daqp"`` and ``"qpsolvers:<name>"``."""
+    return solver == "daqp" or str(solver).startswith("qpsolvers:")
+
+
 class SolverError(RuntimeError):
     """A QP solver failed, was not installed, or returned no usable point."""
+
+
+class Unfinished(SolverError):
+    """The condensed solver stopped without an answer (iteration limit, cycling)."""
 
 
 @dataclass
@@ -93,7 +103,7 @@ class CompiledQP:
     def __init__(self, problem, solver="auto", solver_opts=None, keep=None):
         if not problem.is_dpp():
             raise ValueError("problem must be DPP (is_dpp() is False)")
-        condensed = solver == "daqp" or str(solver).startswith("qpsolvers:")
+        condensed = is_condensed(solver)
         if solver not in SOLVERS and not condensed:
             raise ValueError(f"solver must be one of {', '.join(map(repr, SOLVERS))} "
                              f"or 'qpsolvers:<name>' (got {solver!r})")
@@ -101,10 +111,11 @@ class CompiledQP:
             raise ValueError(f"solver {solver!r} needs keep: the Variables that stay "
                              "decision variables after the equality rows are eliminated")
         self.problem, self.solver = problem, solver
-        self._condensed = False
         self.opts = dict(solver_opts or {})
         self.params = problem.parameters()
-        self._solver_obj = None
+        self._condensed = None               # the CondensedQP of a condensed solver
+        self._osqp = self._clarabel = None   # persistent workspaces
+        self.fallbacks = 0                   # condensed solves finished by Clarabel
         if solver == "cvxpy":
             return
         for p in self.params:
@@ -151,11 +162,8 @@ class CompiledQP:
             for v in keep:
                 c = pp.var_id_to_col[v.id]
                 cols[c:c + v.size] = True
-            self._fallback = None
-            self._solver_obj = CondensedQP(self.n_eq, n, cols, self._A_pat,
-                                           self._solve_fallback, self.opts,
-                                           backend=solver.split(":", 1)[-1])
-            self._condensed = True
+            self._condensed = CondensedQP(self.n_eq, n, cols, self._A_pat, self.opts,
+                                          backend=solver.split(":", 1)[-1])
         self._check_against_cvxpy()
 
     @staticmethod
@@ -250,11 +258,20 @@ class CompiledQP:
                 if self._in_mats[p.id]:
                     mats = None
         P, A, q, d, b = self._data(th, mats)
-        if self._condensed:
-            x, status, iters, obj = self._solver_obj.solve(P, A, q, d, b)
+        obj = None
+        if self._condensed is not None:
+            try:
+                x, status, iters, obj = self._condensed.solve(P, A, q, d, b)
+            except Unfinished as exc:
+                # a rare degenerate node: the interior point method on the full data,
+                # the documented fallback, noted in raw_status
+                x, status, iters = self._solve_clarabel(P, A, q, b)
+                status, obj = f"{status} (after {exc})", None
+                self.fallbacks += 1
         else:
             x, status, iters = (self._solve_osqp if self.solver == "osqp"
                                 else self._solve_clarabel)(P, A, q, b)
+        if obj is None:
             obj = float(0.5 * x @ (P @ x + P.T @ x - P.diagonal() * x) + q @ x + d)
         self.x = x
         if write:
@@ -291,12 +308,12 @@ class CompiledQP:
         ne = self.n_eq
         lo = -b
         up = np.concatenate([-b[:ne], np.full(len(b) - ne, np.inf)])
-        if self._solver_obj is None:
-            self._solver_obj = osqp.OSQP()
+        if self._osqp is None:
+            self._osqp = osqp.OSQP()
             opts = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True,
                         max_iter=20000)
             opts.update(self.opts)
-            self._solver_obj.setup(P, q, A, lo, up, **opts)
+            self._osqp.setup(P, q, A, lo, up, **opts)
             self._last_mats = (P.data, A.data)
         else:
             kw = dict(q=q, l=lo, u=up)
@@ -304,20 +321,12 @@ class CompiledQP:
                                         and np.array_equal(A.data, self._last_mats[1])):
                 kw.update(Px=P.data, Ax=A.data)      # same pattern, new values
                 self._last_mats = (P.data, A.data)
-            self._solver_obj.update(**kw)
-        res = self._solver_obj.solve(raise_error=False)
+            self._osqp.update(**kw)
+        res = self._osqp.solve(raise_error=False)
         status = res.info.status
         if status not in ("solved", "solved inaccurate"):
             raise SolverError(f"OSQP returned status {status!r}")
         return res.x, status, res.info.iter
-
-    def _solve_fallback(self, P, A, q, b):
-        """Clarabel on the full data, with its own workspace (DAQP's fallback)."""
-        main, self._solver_obj = self._solver_obj, self._fallback
-        try:
-            return self._solve_clarabel(P, A, q, b)
-        finally:
-            self._fallback, self._solver_obj = self._solver_obj, main
 
     def _solve_clarabel(self, P, A, q, b):
         import clarabel
@@ -325,18 +334,18 @@ class CompiledQP:
         cones = [clarabel.ZeroConeT(ne), clarabel.NonnegativeConeT(len(b) - ne)]
         cones = [c for c, k in zip(cones, (ne, len(b) - ne)) if k]
         Pm, Am = P, -A
-        if self._solver_obj is None:
+        if self._clarabel is None:
             settings = clarabel.DefaultSettings()
             settings.verbose = False
             for k, v in (self.opts if self.solver == "clarabel" else {}).items():
                 setattr(settings, k, v)
-            self._solver_obj = clarabel.DefaultSolver(Pm, q, sp.csc_matrix(Am), b, cones,
+            self._clarabel = clarabel.DefaultSolver(Pm, q, sp.csc_matrix(Am), b, cones,
                                                       settings)
         elif self._fixed:
-            self._solver_obj.update(q=q, b=b)
+            self._clarabel.update(q=q, b=b)
         else:
-            self._solver_obj.update(P=Pm, q=q, A=sp.csc_matrix(Am), b=b)
-        res = self._solver_obj.solve()
+            self._clarabel.update(P=Pm, q=q, A=sp.csc_matrix(Am), b=b)
+        res = self._clarabel.solve()
         status = str(res.status)
         if status not in ("Solved", "AlmostSolved"):
             raise SolverError(f"Clarabel returned status {status!r}")

@@ -33,9 +33,6 @@ class CondensedQP:
         equality row is eliminated, and those must be as many as the equality rows.
     pattern : scipy.sparse matrix
         Pattern of [A_eq; A_in] (to check the split once).
-    fallback : callable ``(P, A, q, b) -> (x, status, iterations)``
-        Solver of the uncondensed problem for the nodes where DAQP stops without an
-        answer (iteration limit, cycling); counted in :attr:`fallbacks`.
     settings : dict, optional
         Solver settings (DAQP: ``primal_tol``, ``iter_limit`` (default 1000), ...).
     backend : str, default "daqp"
@@ -43,7 +40,7 @@ class CondensedQP:
         ``qpsolvers.solve_qp`` (``"osqp"``, ``"clarabel"``, ``"highs"``, ...).
     """
 
-    def __init__(self, n_eq, nx, keep, pattern, fallback, settings=None, backend="daqp"):
+    def __init__(self, n_eq, nx, keep, pattern, settings=None, backend="daqp"):
         if backend == "daqp":
             import daqp                  # an import error here names the missing package
             self._daqp = daqp
@@ -64,7 +61,6 @@ class CondensedQP:
                              f"rows: {len(self.dep)} variables for {n_eq} rows (pass "
                              f"the decision variables as keep)")
         self.settings = ({"iter_limit": 1000} if backend == "daqp" else {}) | dict(settings or {})
-        self.fallback, self.fallbacks = fallback, 0
         self._A = self._P = self._vec = None    # data of the current condensation
         self._Ain = self._Aobj = self._Pobj = None
         self.model = None
@@ -140,8 +136,15 @@ class CondensedQP:
         self._Ain_t0 = self._Ain @ t0
 
     def solve(self, P, A, q, d, b):
-        """Optimum of the compiled QP; returns (x, status, iterations, objective)."""
-        from .compiled import SolverError
+        """Optimum of the compiled QP; returns (x, status, iterations, objective).
+
+        Raises
+        ------
+        SolverError
+            Infeasible; :class:`~.compiled.Unfinished` when DAQP stops without an
+            answer (iteration limit, cycling), for the caller's fallback.
+        """
+        from .compiled import SolverError, Unfinished
         new_A = self._A is None or not (A is self._Aobj or np.array_equal(A.data, self._A))
         self._Aobj = A
         if new_A:
@@ -185,12 +188,7 @@ class CondensedQP:
             self.model = None              # start the next solve from scratch
             if flag == -1:
                 raise SolverError("DAQP returned infeasible (-1)")
-            # a rare degenerate node (cycling, iteration limit): the interior point
-            # method on the uncondensed data, the documented fallback
-            x, status, iters = self.fallback(P, A, q, b)
-            self.fallbacks += 1
-            obj = float(0.5 * x @ (P @ x + P.T @ x - P.diagonal() * x) + q @ x + d)
-            return x, f"{status} (after DAQP {_FLAGS.get(flag, flag)})", iters, obj
+            raise Unfinished(f"DAQP {_FLAGS.get(flag, flag)}")
         x = self._T @ w + self._t0
         obj = float(0.5 * w @ (self._H @ w) + self._f @ w + self._c)
         return x, "optimal", int(info["iterations"]), obj

@@ -14,7 +14,7 @@ import numpy as np
 from .._checks import as_finite
 from ..linearize import stack_jacobians
 from ..valves import HeStiction
-from .compiled import SolverError
+from .compiled import SolverError, is_condensed
 from .dynamic import DynamicOptimizer, shifted
 from .estimator import EKF
 from .models import LinearModel, UnawareModel
@@ -78,8 +78,7 @@ class OffsetFreeMPC:
         QN = 100.0 * np.eye(n) if QN is None else QN
         self.ekf = EKF(model, x0, Q=ekf_Q, R=ekf_R, P0=ekf_P0)
         # the target's equalities do not fix x (a valve at rest): no condensing there
-        condensed = solver == "daqp" or str(solver).startswith("qpsolvers:")
-        tsolver, topts = ("auto", None) if condensed else (solver, solver_opts)
+        tsolver, topts = ("auto", None) if is_condensed(solver) else (solver, solver_opts)
         self.target = TargetOptimizer(_target_model or model, Qss, Rss, u_min=u_min,
                                       u_max=u_max, y_min=y_min, y_max=y_max,
                                       solver=tsolver, solver_opts=topts,
@@ -337,11 +336,6 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         band = np.where(fs > 0, a * fs, np.inf)
         kwargs.setdefault("du_min", -band)
         kwargs.setdefault("du_max", band)
-        # bounds of the first move, for _center_first_move
-        m_ = len(fs)
-        self._box = [np.broadcast_to(np.asarray(kwargs.get(k, v), float), (m_,))
-                     for k, v in (("u_min", 0.0), ("u_max", 100.0),
-                                  ("du_min", -np.inf), ("du_max", np.inf))]
         self._stick_band = fs - EPS
         self._free_first = cost == "revised"
 
@@ -459,7 +453,7 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         u_prev and to u_1) and the band allow: the cost and the plan's feasibility
         are unchanged."""
         U = U.copy()
-        u_min, u_max, du_min, du_max = self._box
+        (u_min, u_max), (du_min, du_max) = self.dynamic.u_bounds, self.dynamic.du_bounds
         for j in self.sticky:
             if abs(X[1, j] - chi_prev[j]) > 1e-9:          # a slip: u_0 sets chi_0
                 continue

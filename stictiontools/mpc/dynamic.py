@@ -135,8 +135,9 @@ class DynamicOptimizer:
             self.qs_scale = cp.Parameter(nonneg=True, value=1.0, name="qs_scale")
             cost += self.qs_scale * cp.sum_squares((X[1:, :m] - X[:-1, :m]) @ Lqs.T)
         cons = [X[0] == self.x0] + dyn
-        cons += box(U, *bounds("u", u_min, u_max, m))
-        cons += box(dU, *bounds("du", du_min, du_max, m))
+        self.u_bounds = bounds("u", u_min, u_max, m)
+        self.du_bounds = bounds("du", du_min, du_max, m)
+        cons += box(U, *self.u_bounds) + box(dU, *self.du_bounds)
         ylo, yhi = bounds("y", y_min, y_max, model.p)
         self.eps = None
         if np.any(np.isfinite(ylo)) or np.any(np.isfinite(yhi)):
