@@ -1,102 +1,118 @@
-"""Per-sample time of the stiction-embedding MPC (median, p95, max) per MIQP solver.
+"""Per-sample time of the stiction-embedding MPC (median, p95, max) in its default
+configuration, with the BLAS library and thread count that ran it.
 
-Quadruple tank (valve 1 sticky, fS = 6, fD = 2; N = 50, Ts = 5, Section 4.2 tuning,
-revised cost (25), four-move warm start) and the SISO plant of Section 3.3 (N = 30),
-closed loop over set-point steps, optionally with output noise, for our branch and
-bound on Clarabel nodes ("bnb", the baseline of the ratios) or on condensed DAQP nodes
-("bnb-daqp"), and for SCIP via cvxpy, with several switching horizons Nb. HiGHS, CBC,
-GLPK_MI and SciPy's MILP cannot take the quadratic objective (MILP only) and are not
-reachable for this problem.
+Quadruple tank, N = 50, Section 4.2 tuning, four-move warm start, set-point steps
+[12.00, 12.19] -> [13, 13] -> back (`--samples` each); valve 1 sticky (fS = 6, fD = 2),
+and with `--valves 2` valve 2 too (fS = 3, fD = 1); nominal and R_wn = 1e-3.
 
-Run: python benchmarks/se_mpc.py [--json] [--samples 100] [--solvers bnb bnb-daqp scip]
-     [--Nb 3 5 10] [--noise 1e-3]
+    python benchmarks/se_mpc.py [--json] [--samples 100]      # the default cases, < 3 min
+    python benchmarks/se_mpc.py --scale                       # time against valves, Nb, N
+    python benchmarks/se_mpc.py --load 2                      # with 2 busy processes
+    python benchmarks/se_mpc.py --solvers default clarabel scip
+
+The first case of the default run (one sticky valve, nominal) is the baseline of the
+printed ratios; `--json` prints one object on the last line.
 """
 import argparse
 import json
+import multiprocessing as mp
+import os
+import time
 
 import numpy as np
 
-from stictiontools import HeStiction, hammerstein, third_order_plant, valve
+from stictiontools import HeStiction, closed_loop, hammerstein, valve
 from stictiontools.experiments import common
-from stictiontools.metrics import interval_stats
 from stictiontools.mpc import StictionEmbeddingMPC
-from stictiontools.simulate import closed_loop
+
+#: controller keywords of each solver choice ("default" is the controller as shipped)
+SOLVERS = {"default": {}, "clarabel": dict(solver="clarabel"), "scip": dict(miqp="scip")}
 
 
-def _solver(spec):
-    """Controller keywords (MIQP solver, node QP solver) of a benchmark solver name."""
-    return {"bnb": dict(miqp="bnb", solver="clarabel"),
-            "bnb-daqp": dict(miqp="bnb", solver="daqp"), "scip": dict(miqp="scip")}[spec]
+def blas():
+    """The BLAS library and its thread count in this process (threadpoolctl)."""
+    from threadpoolctl import threadpool_info
+    info = [i for i in threadpool_info() if i["user_api"] == "blas"]
+    return [dict(library=i["internal_api"], threads=i["num_threads"]) for i in info]
 
 
-def tank_case(solver, Nb, L, noise):
+def case(valves=1, noise=0.0, Nb=None, N=50, samples=100, solver="default", seed=0):
     proc, xi0 = common.tank()
     chi0 = common.CHI0
-    plant = common.plant()
-    sp = np.vstack([np.tile([12.0, 12.19], (20, 1)), np.tile([13.0, 13.0], (L, 1)),
-                    np.tile([12.0, 12.19], (L, 1))])
-    se = StictionEmbeddingMPC(proc, HeStiction([6.0, 0.0], [2.0, 0.0]), N=common.N,
-                              x0=np.r_[chi0, xi0], u0=chi0, Nb=Nb, warm_start="four_move",
-                              ekf_R=max(noise, common.R_FLOOR) * np.eye(2),
-                              **_solver(solver), **common.TUNING["SE"])
-    return closed_loop(plant, se, sp, np.r_[chi0, xi0], v_cov=noise or None, seed=0), 5.0
+    fs, fd = ([6.0, 0.0], [2.0, 0.0]) if valves == 1 else ([6.0, 3.0], [2.0, 1.0])
+    plant = hammerstein([valve(fs[0], fd[0], 1.99, dt=5.0, name="V1"),
+                         valve(fs[1], fd[1], 1.99, dt=5.0, name="V2")], proc)
+    sp = np.hstack([np.tile([[12.0], [12.19]], (1, 20)), np.tile([[13.0], [13.0]], (1, samples)),
+                    np.tile([[12.0], [12.19]], (1, samples))])
+    kw = dict(common.TUNING["SE"], **SOLVERS[solver])
+    if Nb is not None:
+        kw["Nb"] = Nb
+    se = StictionEmbeddingMPC(proc, HeStiction(fs, fd, 1.99), N=N, x0=np.r_[chi0, xi0],
+                              u0=chi0, warm_start="four_move",
+                              ekf_R=max(noise, common.R_FLOOR) * np.eye(2), **kw)
+    t0 = time.perf_counter()
+    res = closed_loop(plant, se, sp, np.r_[chi0, xi0], v_cov=noise or None, seed=seed)
+    wall = time.perf_counter() - t0
+    t = res.solve_time[1:]
+    return dict(valves=valves, noise=noise, Nb=se.Nb, N=N, solver=solver,
+                median_s=float(np.median(t)), p95_s=float(np.percentile(t, 95)),
+                max_s=float(t.max()), total_s=float(t.sum()), wall_s=wall,
+                time_limit_hits=int(sum("time limit" in s.message for s in res.status)),
+                nodes_median=float(np.median(res.nodes)), nodes_max=int(res.nodes.max()),
+                statuses=sorted({str(s.code) for s in res.status}))
 
 
-def siso_case(solver, Nb, L, noise):
-    P = third_order_plant()
-    xi = lambda c: np.linalg.solve(np.eye(3) - P.A, P.B[:, 0] * c)
-    Qxi = P.C.T @ P.C + 1e-6 * np.eye(3)
-    Q = np.block([[np.eye(1), np.zeros((1, 3))], [np.zeros((3, 1)), Qxi]])
-    z0 = np.r_[50.0, xi(50.0)]
-    sp = np.r_[np.full(10, 50.0), np.full(L, 60.0), np.full(L, 55.0)][:, None]
-    se = StictionEmbeddingMPC(P, HeStiction(5.0, 2.0), N=30, Q=Q, QN=100 * Q,
-                              Qs=np.eye(1), x0=z0, u0=[50.0], Nb=Nb, warm_start="four_move",
-                              ekf_R=max(noise, 1e-4) * np.eye(1), **_solver(solver))
-    return closed_loop(hammerstein(valve(5.0, 2.0, dt=1.0, name="V"), P), se, sp, z0,
-                       v_cov=noise or None, seed=0), 1.0
+def _busy(stop):
+    """A process that keeps BLAS (and a core) busy, as another job on the machine."""
+    a = np.random.default_rng(0).standard_normal((300, 300))
+    while not stop.is_set():
+        a = np.tanh(a @ a.T / 300.0)
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--samples", type=int, default=100, help="samples per set point")
-    ap.add_argument("--solvers", nargs="+", default=["bnb", "bnb-daqp", "scip"],
-                    choices=["bnb", "bnb-daqp", "scip"])
-    ap.add_argument("--noise", type=float, default=0.0, help="output noise R_wn")
-    ap.add_argument("--Nb", type=int, nargs="+", default=[3, 5, 10])
-    ap.add_argument("--cases", nargs="+", default=["tank", "siso"])
+    ap.add_argument("--solvers", nargs="+", default=["default"], choices=list(SOLVERS))
+    ap.add_argument("--scale", action="store_true",
+                    help="time against sticky valves (1, 2), Nb (3, 5, 10), N (20, 50, 100)")
+    ap.add_argument("--load", type=int, default=0, help="busy processes beside the run")
     args = ap.parse_args()
-    rows = []
-    for case in args.cases:
+    stop = mp.Event()
+    busy = [mp.Process(target=_busy, args=(stop,), daemon=True) for _ in range(args.load)]
+    for p in busy:
+        p.start()
+    try:
+        if args.scale:
+            grid = ([dict(valves=v, Nb=nb, N=50) for v in (1, 2) for nb in (3, 5, 10)]
+                    + [dict(valves=1, Nb=5, N=n) for n in (20, 100)])
+        else:
+            grid = [dict(valves=v, noise=r) for v in (1, 2) for r in (0.0, 1e-3)]
+        rows = []
         for solver in args.solvers:
-            for Nb in args.Nb:
-                res, dt = (tank_case if case == "tank" else siso_case)(
-                    solver, Nb, args.samples, args.noise)
-                t = res.solve_time[1:]
-                ptp, off = interval_stats(res.y, res.y_sp, dt, window=40 * dt)
-                base = [r for r in rows if (r["case"], r["solver"], r["Nb"]) == (case, "bnb", Nb)]
-                rows.append(dict(case=case, solver=solver, Nb=Nb, N=50 if case == "tank" else 30,
-                                 noise=args.noise, total_s=float(t.sum()),
-                                 ratio_to_bnb=(float(t.sum() / base[0]["total_s"])
-                                               if base else None),
-                                 median_s=float(np.median(t)),
-                                 p95_s=float(np.percentile(t, 95)), max_s=float(t.max()),
-                                 max_final_offset=float(off[1:].max()),
-                                 statuses=sorted(set(res.status))))
+            for g in grid:
+                r = case(samples=args.samples, solver=solver, **g)
+                r["ratio_to_first"] = r["total_s"] / rows[0]["total_s"] if rows else 1.0
+                rows.append(r)
                 if not args.json:
-                    r = rows[-1]
-                    ratio = (f"  total/bnb {r['ratio_to_bnb']:5.2f}"
-                             if r["ratio_to_bnb"] is not None else "")
-                    print(f"{case:5s} {solver:8s} Nb={Nb:2d}  median {r['median_s'] * 1e3:7.1f} ms"
-                          f"  p95 {r['p95_s'] * 1e3:7.1f} ms  max {r['max_s']:6.2f} s{ratio}  "
-                          f"final offset {r['max_final_offset']:.4f}  {r['statuses']}",
-                          flush=True)
+                    print(f"{solver:8s} valves={r['valves']} R_wn={r['noise']:g} Nb={r['Nb']:2d} "
+                          f"N={r['N']:3d}  median {1e3 * r['median_s']:6.1f} ms  "
+                          f"p95 {1e3 * r['p95_s']:6.1f} ms  max {1e3 * r['max_s']:7.1f} ms  "
+                          f"nodes {r['nodes_median']:4.0f}/{r['nodes_max']:3d}  "
+                          f"time limit {r['time_limit_hits']}  ratio {r['ratio_to_first']:.2f}  "
+                          f"{r['statuses']}", flush=True)
+    finally:
+        stop.set()
+        for p in busy:
+            p.join(timeout=5)
+    head = dict(rows[0], blas=blas(), omp=os.environ.get("OMP_NUM_THREADS"),
+                openblas=os.environ.get("OPENBLAS_NUM_THREADS"), load=args.load, runs=rows)
     if args.json:
-        tank = [r for r in rows if r["case"] == "tank" and r["solver"] == "bnb"
-                and r["Nb"] == 5] or rows[:1]
-        print(json.dumps(dict(median_s=tank[0]["median_s"], p95_s=tank[0]["p95_s"],
-                              solver=tank[0]["solver"], N=tank[0]["N"], Nb=tank[0]["Nb"],
-                              runs=rows)))
+        print(json.dumps(head))
+    else:
+        print(f"BLAS {blas()}; OPENBLAS_NUM_THREADS={head['openblas']}; busy processes "
+              f"{args.load}")
 
 
 if __name__ == "__main__":

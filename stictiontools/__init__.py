@@ -6,17 +6,24 @@ stiction": valve laws (4)-(8), process models (26)-(27), python-control blocks f
 plant (3), linearization (28), and the offset-free MPCs of Section 3.
 """
 from .valves import (HeStiction, HeStandardStiction, StenmanStiction, KanoStiction,
-                     STICK, SLIP_UP, SLIP_DOWN)
+                     ValveParams, STICK, SLIP_UP, SLIP_DOWN)
 from .processes import (QuadrupleTank, QuadrupleTankParams, RK4Process, LinearProcess,
-                        third_order_plant, PRESETS)
-from .blocks import ValveBlock, valve, hammerstein, HammersteinPlant
-from .linearize import OperatingPoint, operating_point, linearize, plant_jacobians
-from .simulate import simulate_open_loop, OpenLoopResult
+                        IOSystemProcess, as_process, third_order_plant, PRESETS)
+from .blocks import ValveBlock, valve, hammerstein, HammersteinPlant, HammersteinSystem
+from .linearize import (OperatingPoint, operating_point, linearize, linearize_plant,
+                        plant_jacobians)
+from .simulate import (simulate_open_loop, closed_loop, OpenLoopResponse,
+                       ClosedLoopResponse)
+from .mpc import (StictionUnawareMPC, StictionInversionMPC, StictionEmbeddingMPC,
+                  Status)
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
-__all__ = ["HeStiction", "HeStandardStiction", "StenmanStiction", "KanoStiction", "STICK",
-           "SLIP_UP", "SLIP_DOWN", "QuadrupleTank", "QuadrupleTankParams", "RK4Process",
-           "LinearProcess", "third_order_plant", "PRESETS", "ValveBlock", "valve",
-           "hammerstein", "HammersteinPlant", "OperatingPoint", "operating_point",
-           "linearize", "plant_jacobians", "simulate_open_loop", "OpenLoopResult"]
+__all__ = ["HeStiction", "HeStandardStiction", "StenmanStiction", "KanoStiction",
+           "ValveParams", "STICK", "SLIP_UP", "SLIP_DOWN", "QuadrupleTank",
+           "QuadrupleTankParams", "RK4Process", "LinearProcess", "IOSystemProcess",
+           "as_process", "third_order_plant", "PRESETS", "ValveBlock", "valve",
+           "hammerstein", "HammersteinPlant", "HammersteinSystem", "OperatingPoint",
+           "operating_point", "linearize", "linearize_plant", "plant_jacobians",
+           "simulate_open_loop", "closed_loop", "OpenLoopResponse", "ClosedLoopResponse",
+           "StictionUnawareMPC", "StictionInversionMPC", "StictionEmbeddingMPC", "Status"]

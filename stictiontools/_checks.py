@@ -40,3 +40,31 @@ def as_int(name, value, minimum):
     if isinstance(value, bool) or int(value) != value or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum} (got {value!r})")
     return int(value)
+
+
+def as_signal(name, value, n, *, finite=True):
+    """A sample of a signal as a float vector of length n.
+
+    A string, a mapping or anything not made of real numbers is a ``TypeError``; a
+    wrong length is a ``ValueError`` (never broadcast: a y of length 1 for two
+    outputs is refused). With ``finite=False`` NaN and inf are kept (a failed
+    transmitter), for the caller to handle.
+    """
+    if isinstance(value, (str, bytes, dict)):
+        raise TypeError(f"{name} must be a sequence of {n} numbers "
+                        f"(got {type(value).__name__})")
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "biuf":
+            raise TypeError
+        arr = arr.astype(float)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a sequence of {n} real numbers "
+                        f"(got {value!r})") from None
+    if arr.ndim == 0 and n == 1:
+        arr = arr.reshape(1)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},) (got shape {arr.shape})")
+    if finite and not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (got {arr.tolist()})")
+    return arr

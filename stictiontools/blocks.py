@@ -12,7 +12,7 @@ from ._checks import as_finite
 from .processes import DiscreteProcess
 from .valves import HeStiction
 
-__all__ = ["ValveBlock", "valve", "hammerstein", "HammersteinPlant"]
+__all__ = ["ValveBlock", "valve", "hammerstein", "HammersteinPlant", "HammersteinSystem"]
 
 
 class ValveBlock(control.NonlinearIOSystem):
@@ -21,7 +21,7 @@ class ValveBlock(control.NonlinearIOSystem):
     The law (e.g. :class:`~stictiontools.valves.HeStiction`) is bound to the block,
     not to python-control's ``params`` dict: ``interconnect`` merges the ``params`` of
     all blocks into one dict, so two valves that both used keys ``fs``/``fd`` there
-    would silently share the last one's values (NOTES.md).
+    would silently share the last one's values (docs/facts.md).
 
     Parameters
     ----------
@@ -141,38 +141,70 @@ def _merged_law(laws):
     return HeStiction(*cat, limits=laws[0].limits)
 
 
+class HammersteinSystem(control.InterconnectedSystem):
+    """The python-control interconnection that :func:`hammerstein` returns.
+
+    An ``InterconnectedSystem`` in every respect, with two additions: ``hammerstein``,
+    the plant as data for the fast simulators, and a mode-aware :meth:`linearize`
+    (``control.linearize(plant, ...)`` calls it): the valves' Jacobians in their
+    active modes, never finite differences across a stick-band edge.
+    """
+
+    def linearize(self, x0, u0=None, t=0, params=None, eps=None, copy_names=False,
+                  **kwargs):
+        """Plant (3) linearized at z = `x0`, u = `u0` in the active valve modes.
+
+        Returns
+        -------
+        control.StateSpace
+            dz+/dz, dz+/du, and the outputs [y; chi] with chi's feedthrough from u.
+        """
+        from .linearize import linearize_plant
+        sys = linearize_plant(self, x0, 0.0 if u0 is None else u0)
+        if copy_names:
+            sys = control.ss(sys, inputs=self.input_labels, outputs=self.output_labels,
+                             states=self.state_labels,
+                             name=kwargs.get("name") or self.name + "$linearized")
+        return sys
+
+
 def hammerstein(valves, process, *, name="plant"):
     """Interconnect valve blocks and a process into the extended Hammerstein plant (3).
 
-    The state is z = [chi_{k-1}, xi_k] (valves first, as in (3)), the inputs are the
-    valve inputs ``u[i]``, the outputs are the process outputs followed by the valve
-    positions ``chi[i]``.
+    The valves drive the process inputs in order, by position: the first block's
+    valves are process inputs 0, 1, ..., the next block's follow. The plant's state is
+    z = [chi_{k-1}, xi_k] (valves first, as in (3)), its inputs the valve inputs
+    ``u[i]`` and its outputs the process outputs followed by the valve positions
+    ``chi[i]``, numbered over all valves whatever the blocks call them.
 
     Parameters
     ----------
     valves : ValveBlock or list of ValveBlock
         Valves in the order of the process inputs; healthy valves are blocks with
         fS = fD = 0. Each block needs a distinct name.
-    process : DiscreteProcess or control.InputOutputSystem
+    process : DiscreteProcess or discrete python-control system
     name : str, default "plant"
 
     Returns
     -------
-    control.InterconnectedSystem
-        With attribute ``hammerstein``: a :class:`HammersteinPlant` for fast loops.
+    HammersteinSystem
+        A ``control.InterconnectedSystem`` with attribute ``hammerstein``: a
+        :class:`HammersteinPlant` for fast loops.
 
     Examples
     --------
     >>> from stictiontools.processes import QuadrupleTank
     >>> proc = QuadrupleTank().discretize(dt=5.0)
     >>> plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
-    ...                      valve(0.0, 0.0, dt=5.0, name="V2", offset=1)], proc)
+    ...                      valve(0.0, 0.0, dt=5.0, name="V2")], proc)
     >>> plant.input_labels, plant.output_labels
     (['u[0]', 'u[1]'], ['y[0]', 'y[1]', 'chi[0]', 'chi[1]'])
     """
+    from .processes import as_process
     valves = [valves] if isinstance(valves, ValveBlock) else list(valves)
     if not valves or not all(isinstance(v, ValveBlock) for v in valves):
-        raise ValueError("valves must be a ValveBlock or a non-empty list of them")
+        raise TypeError("valves must be a ValveBlock or a non-empty list of them")
+    proc = as_process(process)
     proc_sys = process.to_iosys() if isinstance(process, DiscreteProcess) else process
     for v in valves:
         if not proc_sys.isdtime(strict=True) or v.dt != proc_sys.dt:
@@ -181,7 +213,7 @@ def hammerstein(valves, process, *, name="plant"):
     m = sum(v.ninputs for v in valves)
     if m != proc_sys.ninputs:
         raise ValueError(f"valves must drive all {proc_sys.ninputs} process inputs "
-                         f"(got {m} valves)")
+                         f"(got {m} valves in {len(valves)} blocks)")
     names = [v.name for v in valves] + [proc_sys.name]
     if len(set(names)) != len(names):
         raise ValueError(f"valves and process need distinct names (got {names})")
@@ -197,8 +229,8 @@ def hammerstein(valves, process, *, name="plant"):
     sys = control.interconnect(
         valves + [proc_sys], connections=connections, inplist=inputs,
         outlist=ys + chi_names, dt=proc_sys.dt, name=name,
-        inputs=[s for v in valves for s in v.input_labels],
-        outputs=list(proc_sys.output_labels) + [s for v in valves for s in v.output_labels])
-    if isinstance(process, DiscreteProcess):
-        sys.hammerstein = HammersteinPlant(valves, process, sys)
+        inputs=[f"u[{i}]" for i in range(m)],
+        outputs=list(proc_sys.output_labels) + [f"chi[{i}]" for i in range(m)])
+    sys.__class__ = HammersteinSystem      # the same object, with a mode-aware linearize
+    sys.hammerstein = HammersteinPlant(valves, proc, sys)
     return sys

@@ -1,6 +1,6 @@
 """The ``stictiontools`` command: linearize the tank (28), run a valve law, reproduce the paper.
 
-Subcommands follow DESIGN.md; bad input prints one line and exits with status 2.
+linearize, valve, reproduce; bad input prints one line and exits with status 2.
 """
 import argparse
 import json
@@ -29,19 +29,52 @@ def _linearize(args):
         print(f"chi_ss = {op.chi}\nxi_ss  = {op.xi}\nA =\n{lin.A}\nB =\n{lin.B}")
 
 
+def _read_inputs(path):
+    """Valve inputs from a CSV file: one column per valve, an optional header row
+    (a file this command wrote: its ``chi`` columns are left out)."""
+    import csv
+    try:
+        with open(path, newline="") as fh:
+            rows = [r for r in csv.reader(fh) if any(c.strip() for c in r)]
+    except OSError as exc:
+        raise ValueError(f"--input: cannot read {path} ({exc.strerror})") from None
+    names = None
+    if rows:
+        try:
+            [float(c) for c in rows[0]]
+        except ValueError:
+            names, rows = [c.strip() for c in rows[0]], rows[1:]
+    if not rows:
+        raise ValueError(f"--input: {path} has no data rows")
+    try:
+        data = np.array([[float(c) for c in r] for r in rows])
+    except ValueError as exc:
+        raise ValueError(f"--input: {path} has a non-numeric entry ({exc})") from None
+    if data.ndim != 2 or len({len(r) for r in rows}) != 1:
+        raise ValueError(f"--input: {path} has rows of different lengths")
+    if names is not None:
+        keep = [i for i, n in enumerate(names) if not n.lower().startswith("chi")]
+        data = data[:, keep]
+    if not np.all(np.isfinite(data)):
+        raise ValueError(f"--input: {path} contains NaN or inf")
+    return data
+
+
 def _valve(args):
     from .valves import HeStiction
 
-    try:
-        data = np.loadtxt(args.input, delimiter=",", ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"--input: cannot read a numeric CSV file ({exc})") from None
+    data = _read_inputs(args.input)
     ncol = data.shape[1]
-    for name in ("fs", "fd", "x0"):
-        if len(getattr(args, name)) not in (1, ncol):
+    for name in ("fs", "fd") + (("x0",) if args.x0 is not None else ()):
+        vals = getattr(args, name)
+        if len(vals) not in (1, ncol):
             raise ValueError(f"--{name}: give one value or one per input column ({ncol})")
+        if not np.all(np.isfinite(vals)):
+            raise ValueError(f"--{name} must be finite (got {vals})")
     law = HeStiction(np.broadcast_to(args.fs, ncol), np.broadcast_to(args.fd, ncol), args.M)
-    chi = law.simulate(data, np.broadcast_to(args.x0, ncol))
+    # the valve starts where the first input is, unless told otherwise
+    x0 = data[0] if args.x0 is None else np.broadcast_to(args.x0, ncol)
+    chi = law.simulate(data, x0)
     header = ",".join([f"u{i}" for i in range(ncol)] + [f"chi{i}" for i in range(ncol)])
     np.savetxt(args.output, np.hstack([data, chi]), delimiter=",", header=header,
                comments="", fmt="%.10g")
@@ -108,15 +141,17 @@ def _parser():
     lin.add_argument("--chi", type=float, nargs=2, default=[39.58, 38.15],
                      metavar=("CHI1", "CHI2"), help="valve positions [%%]")
     lin.add_argument("--Ts", type=float, default=5.0, help="sample time [s]")
-    lin.add_argument("--nsub", type=int, default=1, help="RK4 steps per sample")
+    lin.add_argument("--nsub", type=int, default=None,
+                     help="RK4 steps per sample (default: from the tank's time constants)")
     lin.add_argument("--json", action="store_true", help="print one JSON object")
     lin.set_defaults(func=_linearize)
     val = sub.add_parser("valve", help="He's semiphysical law on a recorded input")
     val.add_argument("--fs", type=float, nargs="+", required=True)
     val.add_argument("--fd", type=float, nargs="+", required=True)
     val.add_argument("--M", type=float, default=1.99)
-    val.add_argument("--x0", type=float, nargs="+", default=[0.0],
-                     help="valve position before the first sample")
+    val.add_argument("--x0", type=float, nargs="+", default=None,
+                     help="valve position before the first sample (default: the first "
+                          "input, a valve at rest where it is driven)")
     val.add_argument("--input", required=True, help="CSV, one column per valve")
     val.add_argument("--output", required=True, help="CSV with u and chi columns")
     val.set_defaults(func=_valve)

@@ -1,35 +1,44 @@
-"""Figures of the paper's studies (matplotlib, Agg backend: files, no screen needed)."""
-import matplotlib
+"""Figures of the paper's studies, written to files.
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+They are built on ``matplotlib.figure.Figure`` directly, without pyplot: importing this
+module (or the package) never changes the user's matplotlib backend, and no window
+opens when a study writes its PNG.
+"""
+import numpy as np
+from matplotlib.figure import Figure
 
-__all__ = ["plot_closed_loops", "plot_fig9", "plot_sweep", "save"]
+__all__ = ["figure", "plot_closed_loops", "plot_fig9", "plot_sweep", "save"]
 
-COLORS = {"NMPC-SF": "0.45", "SU": "tab:red", "SI": "tab:orange", "SE": "tab:blue"}
+
+def figure(nrows=1, ncols=1, **kwargs):
+    """A (figure, axes) pair like ``pyplot.subplots``, detached from pyplot."""
+    fig = Figure(figsize=kwargs.pop("figsize", None))
+    return fig, fig.subplots(nrows, ncols, **kwargs)
+
+COLORS = {"NMPC-SF": "0.45", "SU": "tab:red", "SI": "tab:orange", "SE": "tab:blue",
+          "SE-paper": "tab:cyan"}
 
 
 def save(fig, path):
+    """Write `fig` to `path` (PNG) with a tight layout."""
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_closed_loops(results, path, title=""):
     """Figure 14 style: levels with set points, controller outputs, valve positions."""
     names = list(results)
-    fig, ax = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    fig, ax = figure(3, 2, figsize=(11, 8), sharex=True)
     for name in names:
         r = results[name]
         kw = dict(color=COLORS.get(name), label=name, lw=1.2)
         for j in range(2):
-            ax[0, j].plot(r.t, r.y[:, j], **kw)
-            ax[1, j].plot(r.t, r.u[:, j], **kw)
-            ax[2, j].plot(r.t, r.chi[:, j], **kw)
+            ax[0, j].plot(r.time, r.outputs[j], **kw)
+            ax[1, j].plot(r.time, r.inputs[j], **kw)
+            ax[2, j].plot(r.time, r.chi[j], **kw)
     r = results[names[0]]
     for j in range(2):
-        ax[0, j].plot(r.t, r.y_sp[:, j], "k--", lw=1, label="set point")
+        ax[0, j].plot(r.time, r.y_sp[j], "k--", lw=1, label="set point")
         ax[0, j].set_ylabel(f"level y{j + 1} [cm]")
         ax[1, j].set_ylabel(f"controller output u{j + 1} [%]")
         ax[2, j].set_ylabel(f"valve position chi{j + 1} [%]")
@@ -41,7 +50,7 @@ def plot_closed_loops(results, path, title=""):
 
 def plot_fig9(t, ut, u, chi, path):
     """Figure 9: the inverse's input u~, its output u and the valve position chi."""
-    fig, ax = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fig, ax = figure(2, 1, figsize=(9, 5.5), sharex=True)
     ax[0].plot(t, ut, "k", lw=1.5, label="u~ (desired position)")
     ax[0].plot(t, chi, "tab:blue", lw=1, label="chi (valve position)")
     ax[0].axvline(1500, color="0.5", ls=":")
@@ -58,7 +67,7 @@ def plot_fig9(t, ut, u, chi, path):
 
 def plot_sweep(x, series, path, xlabel, title, logx=False, paper=None):
     """J_CL against a swept quantity, one line per formulation (with the paper's)."""
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = figure(figsize=(7, 4.2))
     xs = np.arange(len(x)) if logx else np.asarray(x)
     for name, ys in series.items():
         ys = np.asarray(ys)

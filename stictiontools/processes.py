@@ -5,7 +5,7 @@ Jacobians (the RK4 sensitivities for the tank), which the EKF (13), the target (
 and the real-time-iteration MPC all use.
 """
 from dataclasses import dataclass, field, replace
-from math import sqrt
+from math import ceil, isfinite, sqrt
 
 import control
 import numpy as np
@@ -13,7 +13,10 @@ import numpy as np
 from ._checks import as_finite, as_int
 
 __all__ = ["QuadrupleTankParams", "QuadrupleTank", "DiscreteProcess", "RK4Process",
-           "LinearProcess", "third_order_plant", "PRESETS"]
+           "LinearProcess", "IOSystemProcess", "as_process", "third_order_plant", "PRESETS"]
+
+#: most RK4 steps one sample may take (a sample time beyond it is refused)
+MAX_SUBSTEPS = 10_000
 
 _G = 981.0
 _XI_MAX = 20.0
@@ -50,7 +53,7 @@ class QuadrupleTankParams:
 
 
 #: Named parameter sets. ``paper`` reproduces the operating point and matrix (28):
-#: Table 1's formula for K with the mean outlet area (a1 + a2)/2 (NOTES.md);
+#: Table 1's formula for K with the mean outlet area (a1 + a2)/2 (docs/facts.md);
 #: ``table1`` is Table 1's literal K_i = 2 a_i sqrt(2 g 20)/100, which does not;
 #: ``johansson`` is Johansson's (2000) lab process at P-, inputs in volts.
 PRESETS = {
@@ -115,20 +118,23 @@ class RK4Process(DiscreteProcess):
     dt : float
         Sample time Ts.
     nsub : int, default 1
-        RK4 steps per sample.
+        RK4 steps per sample (at most MAX_SUBSTEPS).
     lower : float or None
         States are clipped from below after each sample (tank levels at 0).
     """
 
     def __init__(self, rhs, rhs_jac, n, m, C, dt, nsub=1, lower=None,
-                 states=None, inputs=None, outputs=None, fast_f=None):
+                 states=None, inputs=None, outputs=None, fast_f=None, fast_jac=None):
         self.rhs, self.rhs_jac = rhs, rhs_jac
-        self._fast_f = fast_f
+        self._fast_f, self._fast_jac = fast_f, fast_jac
         self.n, self.m = n, m
         self.C = as_finite("C", C)
         self.p = self.C.shape[0]
         self.dt = float(as_finite("dt", dt, positive=True))
         self.nsub = as_int("nsub", nsub, 1)
+        if self.nsub > MAX_SUBSTEPS:
+            raise ValueError(f"nsub must be <= {MAX_SUBSTEPS} (got {nsub}): a sample "
+                             "time that long is not a sampled-data controller")
         self.lower = lower
         self._names(states, inputs, outputs)
 
@@ -140,11 +146,15 @@ class RK4Process(DiscreteProcess):
 
     def f_list(self, xi, chi):
         if self._fast_f is not None:
+            if not all(isfinite(c) for c in chi):
+                raise ValueError(f"chi must be finite (got {list(chi)})")
             return self._fast_f(xi, chi, self.dt / self.nsub, self.nsub)
         return self.f_generic(np.array(xi), np.array(chi)).tolist()
 
     def f_generic(self, xi, chi):
         """The RK4 map evaluated with :attr:`rhs` (reference for any fast path)."""
+        if not np.all(np.isfinite(chi)):
+            raise ValueError(f"chi must be finite (got {np.asarray(chi).tolist()})")
         h = self.dt / self.nsub
         x = np.asarray(xi, dtype=float)
         for _ in range(self.nsub):
@@ -156,6 +166,20 @@ class RK4Process(DiscreteProcess):
         return x if self.lower is None else np.maximum(x, self.lower)
 
     def jacobians(self, xi, chi):
+        if self._fast_jac is not None:
+            x, A, B = self._fast_jac(np.asarray(xi, float).tolist(),
+                                     np.asarray(chi, float).tolist(), self.dt / self.nsub,
+                                     self.nsub)
+            A, B = np.array(A), np.array(B)
+            if self.lower is not None:
+                held = np.array(x) <= self.lower
+                A[held], B[held] = 0.0, 0.0
+            return A, B
+        return self.jacobians_generic(xi, chi)
+
+    def jacobians_generic(self, xi, chi):
+        """The RK4 sensitivities computed with :attr:`rhs_jac` (reference for any
+        fast path)."""
         h = self.dt / self.nsub
         x = np.asarray(xi, dtype=float)
         I = np.eye(self.n)
@@ -207,6 +231,8 @@ class LinearProcess(DiscreteProcess):
         self._names(sys.state_labels, sys.input_labels, sys.output_labels)
 
     def f(self, xi, chi):
+        if not np.all(np.isfinite(chi)):
+            raise ValueError(f"chi must be finite (got {np.asarray(chi).tolist()})")
         return self.A @ xi + self.B @ chi
 
     def jacobians(self, xi, chi):
@@ -216,6 +242,91 @@ class LinearProcess(DiscreteProcess):
         return control.ss(self.A, self.B, self.C, 0, dt=self.dt, name=name,
                           states=self.state_labels, inputs=self.input_labels,
                           outputs=self.output_labels)
+
+
+class IOSystemProcess(DiscreteProcess):
+    """A discrete python-control ``NonlinearIOSystem`` (or interconnection) as a process.
+
+    The update function is the map f; the output must be linear in the state with no
+    feedthrough, y = C xi (C is read off the system and checked at random points).
+    Jacobians are central differences of the update function, which is smooth for a
+    process (never use this for a valve: its law jumps).
+
+    Parameters
+    ----------
+    sys : control.NonlinearIOSystem
+        Discrete (dt > 0, numeric).
+    """
+
+    def __init__(self, sys, seed=0):
+        if not isinstance(sys, control.NonlinearIOSystem) or not sys.isdtime(strict=True) \
+                or sys.dt is True:
+            raise ValueError("sys must be a discrete python-control system with a "
+                             "numeric dt > 0")
+        self.sys = sys
+        self.n, self.m, self.p = sys.nstates, sys.ninputs, sys.noutputs
+        self.dt = float(sys.dt)
+        rng = np.random.default_rng(seed)
+        out = lambda x, u: np.asarray(sys._out(0.0, x, u), float).reshape(-1)
+        self.C = np.column_stack([out(e, np.zeros(self.m)) for e in np.eye(self.n)]) \
+            if self.n else np.zeros((self.p, 0))
+        for _ in range(3):
+            x, u = rng.normal(0, 10, self.n), rng.normal(0, 10, self.m)
+            if not np.allclose(out(x, u), self.C @ x, rtol=1e-9, atol=1e-9):
+                raise ValueError("the process output must be y = C x, linear in the state "
+                                 "and without feedthrough from the input")
+        self._names(sys.state_labels, sys.input_labels, sys.output_labels)
+
+    def f(self, xi, chi):
+        if not np.all(np.isfinite(chi)):
+            raise ValueError(f"chi must be finite (got {np.asarray(chi).tolist()})")
+        return np.asarray(self.sys._rhs(0.0, np.asarray(xi, float),
+                                        np.asarray(chi, float)), float).reshape(-1)
+
+    def jacobians(self, xi, chi):
+        xi, chi = np.asarray(xi, float), np.asarray(chi, float)
+
+        def fd(fun, z):
+            cols = []
+            for e in np.eye(len(z)):
+                h = 1e-6 * (1.0 + np.abs(z @ e))
+                cols.append((fun(z + h * e) - fun(z - h * e)) / (2 * h))
+            return np.column_stack(cols) if cols else np.zeros((self.n, 0))
+        return fd(lambda x: self.f(x, chi), xi), fd(lambda c: self.f(xi, c), chi)
+
+    def to_iosys(self, name=None):
+        return self.sys
+
+
+def as_process(process):
+    """A process for the MPCs and simulators from what a user has.
+
+    Parameters
+    ----------
+    process : DiscreteProcess, control.StateSpace or control.NonlinearIOSystem
+        A ``StateSpace`` needs dt > 0 and D = 0 (:class:`LinearProcess`); a nonlinear
+        or interconnected discrete system becomes an :class:`IOSystemProcess`.
+
+    Returns
+    -------
+    DiscreteProcess
+
+    Examples
+    --------
+    >>> import control
+    >>> sys = control.ss([[0.9]], [[0.1]], [[1.0]], 0, dt=1.0)
+    >>> proc = as_process(sys)
+    >>> type(proc).__name__, proc.n, proc.m, proc.p
+    ('LinearProcess', 1, 1, 1)
+    """
+    if isinstance(process, DiscreteProcess):
+        return process
+    if isinstance(process, control.StateSpace):
+        return LinearProcess(process)
+    if isinstance(process, control.NonlinearIOSystem):
+        return IOSystemProcess(process)
+    raise TypeError("process must be a DiscreteProcess, a discrete control.StateSpace or "
+                    f"a discrete control.NonlinearIOSystem (got {type(process).__name__})")
 
 
 @dataclass(frozen=True)
@@ -326,12 +437,87 @@ class QuadrupleTank:
             x4 = x4 + h6 * (a4 + 2 * b4_ + 2 * c4 + d4)
         return [v if v > 0.0 else 0.0 for v in (x1, x2, x3, x4)]
 
-    def discretize(self, dt=5.0, nsub=1):
-        """The RK4 map (27) at sample time `dt` with `nsub` RK4 steps per sample."""
+    def time_constants(self, level=1.0):
+        """Linearized time constants T_i = (A_i/a_i) sqrt(2 h/g) of the tanks at `level`
+        cm (they shrink with the level: 1 cm is the reference of :meth:`discretize`)."""
+        P = self.params
+        return np.array(P.A) / np.array(P.a) * np.sqrt(2 * level / P.g)
+
+    def _rk4_jac_floats(self, xi, chi, h, nsub):
+        """The RK4 map of (26) and its sensitivities (dx/dx0, dx/dchi) in plain floats,
+        with the sparsity of dF/dxi written out (tested equal to the numpy version)."""
+        g = self.params.g
+        g2 = 2 * g
+        o1, o2, o3, o4 = self._out.tolist()
+        x13, x24 = self._cross[0, 2], self._cross[1, 3]
+        i1, i2, i3, i4 = self._in_gains
+        u1, u2 = chi
+        b1, b2, b3, b4 = i1 * u1, i2 * u2, i3 * u2, i4 * u1
+
+        def qd(v):
+            return (sqrt(g2 * v), g / sqrt(g2 * max(v, 1e-9))) if v > 0 else (0.0, 0.0)
+
+        x = list(xi)
+        S = [[1.0 if i == j else 0.0 for j in range(4)] for i in range(4)]
+        W = [[0.0, 0.0] for _ in range(4)]
+        h6 = h / 6.0
+        for _ in range(nsub):
+            stages, xs, dS, dW = [], x, S, W
+            for c in (0.5, 0.5, 1.0, None):
+                (q1, d1), (q2, d2), (q3, d3), (q4, d4) = (qd(v) for v in xs)
+                k = (-o1 * q1 + x13 * q3 + b1, -o2 * q2 + x24 * q4 + b2,
+                     -o3 * q3 + b3, -o4 * q4 + b4)
+                a00, a02, a11, a13 = -o1 * d1, x13 * d3, -o2 * d2, x24 * d4
+                a22, a33 = -o3 * d3, -o4 * d4
+                kS = [[a00 * dS[0][j] + a02 * dS[2][j] for j in range(4)],
+                      [a11 * dS[1][j] + a13 * dS[3][j] for j in range(4)],
+                      [a22 * dS[2][j] for j in range(4)],
+                      [a33 * dS[3][j] for j in range(4)]]
+                kW = [[a00 * dW[0][0] + a02 * dW[2][0] + i1, a00 * dW[0][1] + a02 * dW[2][1]],
+                      [a11 * dW[1][0] + a13 * dW[3][0], a11 * dW[1][1] + a13 * dW[3][1] + i2],
+                      [a22 * dW[2][0], a22 * dW[2][1] + i3],
+                      [a33 * dW[3][0] + i4, a33 * dW[3][1]]]
+                stages.append((k, kS, kW))
+                if c is not None:
+                    ch = c * h
+                    xs = [x[i] + ch * k[i] for i in range(4)]
+                    dS = [[S[i][j] + ch * kS[i][j] for j in range(4)] for i in range(4)]
+                    dW = [[W[i][j] + ch * kW[i][j] for j in range(2)] for i in range(4)]
+            (k1, S1, W1), (k2, S2, W2), (k3, S3, W3), (k4, S4, W4) = stages
+            x = [x[i] + h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(4)]
+            S = [[S[i][j] + h6 * (S1[i][j] + 2 * S2[i][j] + 2 * S3[i][j] + S4[i][j])
+                  for j in range(4)] for i in range(4)]
+            W = [[W[i][j] + h6 * (W1[i][j] + 2 * W2[i][j] + 2 * W3[i][j] + W4[i][j])
+                  for j in range(2)] for i in range(4)]
+        return [v if v > 0.0 else 0.0 for v in x], S, W
+
+    def discretize(self, dt=5.0, nsub=None):
+        """The RK4 map (27) at sample time `dt`.
+
+        Parameters
+        ----------
+        dt : float, default 5.0
+            Sample time Ts [s].
+        nsub : int, optional
+            RK4 steps per sample. Default: enough for a step of at most half the
+            smallest time constant at a 1 cm level (:meth:`time_constants`; RK4 is
+            then accurate to 5e-4 per step), which is one step at Ts = 5 s, as the
+            paper integrates (27).
+        """
+        dt = float(as_finite("dt", dt, positive=True))
+        if nsub is None:
+            need = dt / (0.5 * self.time_constants().min())
+            if need > MAX_SUBSTEPS:
+                raise ValueError(f"dt = {dt:g} s needs {need:.3g} RK4 steps per sample "
+                                 f"(more than {MAX_SUBSTEPS}): the tank's time constants "
+                                 f"are {self.time_constants(12.0).round(1).tolist()} s "
+                                 "at 12 cm; choose a sample time below about "
+                                 f"{MAX_SUBSTEPS * 0.5 * self.time_constants().min():.0f} s")
+            nsub = max(1, ceil(need - 1e-12))
         return RK4Process(self.rhs, self.rhs_jacobians, 4, 2, self.C, dt, nsub,
                           lower=0.0, states=[f"xi[{i}]" for i in range(4)],
                           inputs=["chi[0]", "chi[1]"], outputs=["y[0]", "y[1]"],
-                          fast_f=self._rk4_floats)
+                          fast_f=self._rk4_floats, fast_jac=self._rk4_jac_floats)
 
 
 def third_order_plant(dt=1.0):

@@ -7,17 +7,49 @@ inverses (8) (linear and sigmoid fill, Section 4.2). No python-control, no cvxpy
 Every law here is "static with memory": chi_k = phi(chi_{k-1}, u_k), vectorized over m
 valves, each with its own parameters (a trailing axis of length m), followed by travel
 limits (default 0-100 %) because a slip with M = 1.99 overshoots and can carry the stem
-past its end stops (NOTES.md).
+past its end stops (docs/facts.md).
 """
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._checks import as_finite
 
 __all__ = ["HeStiction", "HeStandardStiction", "StenmanStiction",
-           "KanoStiction", "STICK", "SLIP_UP", "SLIP_DOWN"]
+           "KanoStiction", "ValveParams", "STICK", "SLIP_UP", "SLIP_DOWN"]
 
 #: Valve modes of (5), as returned by :meth:`HeStiction.mode`.
 STICK, SLIP_UP, SLIP_DOWN = 0, 1, -1
+
+
+@dataclass(frozen=True)
+class ValveParams:
+    """He's law parameters one entry per valve, whatever shapes they were given in.
+
+    ``fs``, ``fd``, ``M`` and ``healthy`` have shape (m,); ``limits`` is the travel
+    (low, high); ``sticky`` lists the valves with friction. This is what the
+    controllers read instead of broadcasting scalars themselves.
+    """
+
+    fs: np.ndarray
+    fd: np.ndarray
+    M: np.ndarray
+    healthy: np.ndarray
+    limits: tuple
+
+    @property
+    def m(self):
+        return len(self.fs)
+
+    @property
+    def sticky(self):
+        """Indices of the valves with friction (fS > 0 or fD > 0)."""
+        return np.flatnonzero(~self.healthy)
+
+    @property
+    def jump(self):
+        """Smallest move of a slip, M (fS - fD), per valve (the band of (7))."""
+        return self.M * (self.fs - self.fd)
 
 
 class _ValveLaw:
@@ -139,6 +171,27 @@ class HeStiction(_ValveLaw):
         return (f"HeStiction(fs={self.fs.tolist()}, fd={self.fd.tolist()}, "
                 f"M={self.M.tolist()}, limits={self.limits})")
 
+    def params(self, m=None):
+        """The parameters as a :class:`ValveParams`, one entry per valve.
+
+        Parameters
+        ----------
+        m : int, optional
+            Number of valves to broadcast a scalar law to (default ``self.m``).
+
+        Examples
+        --------
+        >>> HeStiction(6.0, 2.0).params(2).fs.tolist()
+        [6.0, 6.0]
+        """
+        m = self.m if m is None else int(m)
+        if self._shape and self.m != m:
+            raise ValueError(f"the valve law has {self.m} valves, {m} are needed")
+        b = lambda v: np.broadcast_to(v, (m,)).copy()
+        return ValveParams(b(self.fs).astype(float), b(self.fd).astype(float),
+                           b(self.M).astype(float), b(self.healthy).astype(bool),
+                           self.limits)
+
     def mode(self, x_prev, u):
         """Mode of (5) for each valve: SLIP_UP (+1), SLIP_DOWN (-1) or STICK (0)."""
         e = np.asarray(u, dtype=float) - x_prev
@@ -173,7 +226,7 @@ class HeStiction(_ValveLaw):
 
         Slip: (1 - M, M); stick: (1, 0); healthy: (0, 1); at a travel limit: (0, 0).
         These are what the EKF and the mode-aware linearization use: a finite
-        difference across the stick band edge is meaningless (NOTES.md).
+        difference across the stick band edge is meaningless (1e6 at the edge).
         """
         x_prev = np.asarray(x_prev, dtype=float)
         u = np.asarray(u, dtype=float)
@@ -184,12 +237,46 @@ class HeStiction(_ValveLaw):
         inside = (raw >= self.limits[0]) & (raw <= self.limits[1])
         return np.where(inside, dx, 0.0), np.where(inside, du, 0.0)
 
+    def step_with_fd(self, x_prev, u, dfd):
+        """One sample of the law with fD shifted by `dfd` (per valve; fD + dfd is kept
+        in [0, fS]); returns (chi, dchi/d(dfd)), the derivative of the active branch:
+        -M sign(e) while slipping inside the travel with fD + dfd inside (0, fS),
+        0 otherwise. What an estimator that learns fD propagates
+        (:class:`~stictiontools.mpc.models.FrictionModel`).
+        """
+        x_prev = np.asarray(x_prev, dtype=float)
+        u = np.asarray(u, dtype=float)
+        e = u - x_prev
+        shifted = self.fd + dfd
+        fd = np.clip(shifted, 0.0, self.fs)
+        slip = (np.abs(e) > self.fs) & ~self.healthy
+        raw = np.where(slip, x_prev + self.M * (e - np.sign(e) * fd),
+                       np.where(self.healthy, u, x_prev))
+        inside = (raw >= self.limits[0]) & (raw <= self.limits[1])
+        free = (shifted > 0) & (shifted < self.fs)
+        grad = np.where(slip & inside & free, -self.M * np.sign(e), 0.0)
+        return self._clip(raw), grad
+
     # ---- stiction inverses, Section 3.1 ------------------------------------
-    def in_domain(self, ut, ut_prev):
-        """Membership of u~_k in the domain (7) of the exact inverse, per valve."""
-        d = np.asarray(ut, dtype=float) - ut_prev
+    def _slip_inverse(self, ut, ut_prev):
+        """The slip branch of (6) and where it is valid: |d| > M (fS - fD) and the law,
+        evaluated in floating point on that input, does slip (at the very edge of (7)
+        the two can disagree by one rounding; the law decides)."""
+        ut, ut_prev = np.asarray(ut, float), np.asarray(ut_prev, float)
+        d = ut - ut_prev
         w = self.M * (self.fs - self.fd)
-        return self.healthy | (d > w) | (d < -w) | (d == 0)
+        U = (ut - ut_prev * (1.0 - self.M)) / self.M
+        u = np.where(d > 0, U + self.fd, U - self.fd)
+        return u, d, w, U, (np.abs(d) > w) & (np.abs(u - ut_prev) > self.fs)
+
+    def in_domain(self, ut, ut_prev):
+        """Membership of u~_k in the domain (7) of the exact inverse, per valve.
+
+        Decided with the law's own comparison, so that an input said to be inside
+        is one the law turns into u~_k (not one that leaves the valve stuck).
+        """
+        _, d, _, _, slips = self._slip_inverse(ut, ut_prev)
+        return self.healthy | slips | (d == 0)
 
     def inverse(self, ut, ut_prev, method="linear", steepness=2.0):
         """Valve input u_k that makes chi_k = u~_k, assuming chi_{k-1} = u~_{k-1}.
@@ -214,11 +301,7 @@ class HeStiction(_ValveLaw):
         """
         ut = self._check_signal("ut", ut)
         ut_prev = self._check_signal("ut_prev", ut_prev)
-        d = ut - ut_prev
-        w = self.M * (self.fs - self.fd)
-        U = (ut - ut_prev * (1.0 - self.M)) / self.M
-        slip = np.where(d > w, U + self.fd, U - self.fd)
-        outside = np.abs(d) > w
+        slip, d, w, U, outside = self._slip_inverse(ut, ut_prev)
         with np.errstate(divide="ignore", invalid="ignore"):
             if method == "exact":
                 gap = np.where(d == 0, ut_prev, np.nan)
@@ -252,7 +335,7 @@ class HeStandardStiction(_ValveLaw):
     The state is (x, u_prev, u_r): u_r accumulates the input change,
     u_r += u_k - u_{k-1}; when |u_r| > fS the valve slips to x = u - sign(u_r) fD and
     the residual is reset to sign(u_r) fD, otherwise x holds. Written independently of
-    :class:`HeStiction` so that their identity at M = 1 (NOTES.md) is a real test.
+    :class:`HeStiction` so that their identity at M = 1 is a real test.
 
     Parameters
     ----------

@@ -12,7 +12,7 @@ from stictiontools.valves import HeStiction
 def tank_plant(fs1=6.0, fs2=0.0, fd1=2.0, fd2=0.0):
     proc = QuadrupleTank().discretize(5.0)
     return hammerstein([valve(fs1, fd1, dt=5.0, name="V1"),
-                        valve(fs2, fd2, dt=5.0, name="V2", offset=1)], proc)
+                        valve(fs2, fd2, dt=5.0, name="V2")], proc)
 
 
 def test_two_valves_keep_their_own_parameters():
@@ -54,10 +54,10 @@ def test_hammerstein_signals_any_number_of_valves():
     one_bank = hammerstein(valve([6.0, 0.0], [2.0, 0.0], dt=5.0, name="V"),
                            QuadrupleTank().discretize(5.0))
     z0 = np.r_[40.0, 38.0, 12.0, 12.2, 1.5, 1.4]
-    u = np.tile([47.0, 39.0], (20, 1))
+    u = np.tile([47.0, 39.0], (20, 1)).T
     a = simulate_open_loop(plant, u, z0)
     b = simulate_open_loop(one_bank, u, z0)
-    np.testing.assert_array_equal(a.y, b.y)
+    np.testing.assert_array_equal(a.outputs, b.outputs)
 
 
 def test_open_loop_matches_input_output_response(rng):
@@ -65,12 +65,14 @@ def test_open_loop_matches_input_output_response(rng):
     for plant, m, T, dt in [(tank_plant(), 2, 300, 5.0),
                             (hammerstein(valve(5.0, 2.0, dt=1.0, name="V"),
                                          third_order_plant()), 1, 300, 1.0)]:
-        u = np.clip(45 + np.cumsum(rng.normal(0, 2, (T, m)), axis=0), 0, 100)
+        u = np.clip(45 + np.cumsum(rng.normal(0, 2, (m, T)), axis=1), 0, 100)
         z0 = np.r_[np.full(m, 40.0), np.full(plant.nstates - m, 1.0)]
         ours = simulate_open_loop(plant, u, z0)
-        ref = control.input_output_response(plant, np.arange(T) * dt, u.T, z0)
-        np.testing.assert_allclose(ours.y, ref.outputs[:-m].T, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(ours.chi, ref.outputs[-m:].T, rtol=0, atol=1e-12)
+        ref = control.input_output_response(plant, np.arange(T) * dt, u, z0)
+        np.testing.assert_allclose(ours.outputs, ref.outputs[:-m], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ours.chi, ref.outputs[-m:], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ours.states, ref.states, rtol=0, atol=1e-12)
+        assert isinstance(ours, control.TimeResponseData)
 
 
 def test_sample_time_mismatch_is_refused():
@@ -85,14 +87,52 @@ def test_wrong_number_of_valves_and_names():
         hammerstein(valve(6.0, 2.0, dt=5.0), proc)
     with pytest.raises(ValueError, match="names"):
         hammerstein([valve(6.0, 2.0, dt=5.0, name="V"),
-                     valve(0.0, 0.0, dt=5.0, name="V", offset=1)], proc)
+                     valve(0.0, 0.0, dt=5.0, name="V")], proc)
     with pytest.raises(ValueError, match="dt"):
         ValveBlock(HeStiction(1.0, 0.5), dt=0.0)
 
 
 def test_simulate_shape_errors():
     plant = tank_plant()
-    with pytest.raises(ValueError, match="u"):
-        simulate_open_loop(plant, np.zeros((10, 3)), np.zeros(6))
-    with pytest.raises(ValueError, match="z0"):
-        simulate_open_loop(plant, np.zeros((10, 2)), np.zeros(5))
+    with pytest.raises(ValueError, match="U"):
+        simulate_open_loop(plant, np.zeros((3, 10)), np.zeros(6))
+    with pytest.raises(ValueError, match="transpose"):
+        simulate_open_loop(plant, np.zeros((10, 2)), np.zeros(6))
+    with pytest.raises(ValueError, match="X0"):
+        simulate_open_loop(plant, np.zeros((2, 10)), np.zeros(5))
+
+
+def test_hammerstein_wires_valves_by_position():
+    """Two one-valve blocks, default names: 2 inputs u[0], u[1] and chi[0], chi[1]
+    (it used to build one input label for two inputs without offset=1)."""
+    proc = QuadrupleTank().discretize(5.0)
+    plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
+                         valve(0.0, 0.0, dt=5.0, name="V2")], proc)
+    assert plant.ninputs == 2 and plant.input_labels == ["u[0]", "u[1]"]
+    assert plant.output_labels[-2:] == ["chi[0]", "chi[1]"]
+    res = simulate_open_loop(plant, np.tile([[44.0], [45.0]], (1, 3)),
+                             np.r_[40.0, 40.0, 12.0, 12.2, 1.5, 1.4])
+    np.testing.assert_allclose(res.chi[:, 0], [40.0, 45.0])    # V1 sticks, V2 follows
+    with pytest.raises(ValueError, match="3 valves"):
+        hammerstein([valve([6.0, 0.0], [2.0, 0.0], dt=5.0, name="V1"),
+                     valve(0.0, 0.0, dt=5.0, name="V2")], proc)
+
+
+@pytest.mark.parametrize("u1, dx, du", [(43.0, 1.0, 0.0), (46.0 + 1e-9, 1 - 1.99, 1.99),
+                                        (46.0, 1.0, 0.0)])
+def test_mode_aware_plant_linearization(u1, dx, du):
+    """control.linearize of the plant at (and just past) a stick-band edge gives the
+    stick or slip Jacobians, never the 1e6 of a finite difference across the jump."""
+    plant = tank_plant()
+    z = np.r_[40.0, 38.0, 12.0, 12.2, 1.5, 1.4]
+    lin = control.linearize(plant, z, [u1, 38.5])
+    assert isinstance(lin, control.StateSpace) and lin.dt == 5.0
+    proc = QuadrupleTank().discretize(5.0)
+    chi = np.array([plant.hammerstein.valve_step(z[:2], [u1, 38.5])[0], 38.5])
+    A, B = proc.jacobians(z[2:], chi)
+    np.testing.assert_allclose(lin.A[0, 0], dx)
+    np.testing.assert_allclose(lin.B[0], [du, 0.0])
+    np.testing.assert_allclose(lin.B[2:, 0], B[:, 0] * du, atol=1e-14)   # through the valve
+    np.testing.assert_allclose(lin.A[2:, 2:], A)
+    np.testing.assert_allclose(lin.D[2:], np.diag([du, 1.0]))            # chi = phi(., u)
+    assert np.abs(lin.B).max() < 10

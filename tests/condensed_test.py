@@ -87,7 +87,7 @@ def test_fallback_on_iteration_limit_is_recorded():
     dq = CompiledQP(prob, "daqp", solver_opts=dict(iter_limit=1), keep=[U])
     res = dq.solve()
     assert dq.fallbacks == 1
-    assert "after DAQP iteration limit" in res.raw_status and res.status == "optimal"
+    assert res.fallback.startswith("DAQP iteration limit") and res.status == "optimal"
     assert res.objective == pytest.approx(ref.objective, rel=1e-6)
 
 

@@ -34,12 +34,16 @@ def test_fig14_nominal_se_below_a_tenth(out):
     assert "paper" in text
 
 
-def test_table2_se_grows_with_noise(out):
+def test_table2_paper_se_grows_with_noise_robust_se_does_not(out):
     levels = [0.0, 1e-3, 0.1]
     data, _ = table2.run(out, quick=True, levels=levels)
     J = data["J_CL"]
-    assert all(J["SE"][i] > 10 * J["SE"][0] for i in (1, 2))
-    assert J["SE"][2] > J["SU"][2] and J["SE"][2] > J["SI"][2]
+    # the paper's SE: best when clean, worst under heavy noise
+    P = J["SE-paper"]
+    assert all(P[i] > 10 * P[0] for i in (1, 2))
+    assert P[2] > J["SU"][2] and P[2] > J["SI"][2]
+    # the robust SE (the default) stays below both at every level
+    assert all(J["SE"][i] < min(J["SU"][i], J["SI"][i]) for i in range(3))
     assert max(J["SI"]) < 3 * min(J["SI"])                # SI roughly flat
     assert data["paper"]["SE"][0] == pytest.approx(0.1009)
 

@@ -8,7 +8,8 @@ import pytest
 from stictiontools import HeStiction, QuadrupleTank, hammerstein, third_order_plant, valve
 from stictiontools.metrics import interval_stats
 from stictiontools.mpc import (EmbeddingModel, HybridValveDynamics, ModeBranchAndBound,
-                               StictionEmbeddingMPC, StictionUnawareMPC)
+                               PureWarmStartMPC, StictionEmbeddingMPC, StictionUnawareMPC)
+from stictiontools.mpc.status import Status
 from stictiontools.mpc.dynamic import DynamicOptimizer
 from stictiontools.mpc.warmstart import four_move_sequence, optimal_four_moves
 from stictiontools.simulate import closed_loop
@@ -46,7 +47,7 @@ def test_miqp_equals_best_fixed_mode_qp(N, chi0, chi_target):
     x0, xss = np.r_[chi0, xi_ss(chi0)], np.r_[chi_target, xi_ss(chi_target)]
     args = (x0, [chi0], xss, [chi_target])
     miqp, mdyn = siso_problem(N, N, "miqp")
-    _, _, res = miqp.solve(*args)
+    res = miqp.solve(*args)
     fixed, fdyn = siso_problem(N, N, "fixed")
     fixed.x0.value, fixed.u_prev.value = x0, np.array([chi0])
     fixed.x_ss.value, fixed.u_ss.value = xss, np.array([chi_target])
@@ -62,12 +63,14 @@ def test_miqp_equals_best_fixed_mode_qp(N, chi0, chi_target):
     assert res.objective == pytest.approx(best, rel=1e-6)
     for node_solver in ("clarabel", "daqp"):      # sparse interior point, condensed
         bnb_opt, _ = siso_problem(N, N, "relaxed", node_solver)
-        _, U, modes, info = ModeBranchAndBound(bnb_opt).solve(*args)
-        assert info["status"] == "optimal"
-        assert info["objective"] == pytest.approx(best, rel=1e-6)
-        # the plan is what the valve law does: re-simulated modes equal the planned ones
-        chi = LAW.simulate(U[:, 0], chi0)
-        assert np.all(np.diff(np.r_[chi0, chi]) != 0) == np.all(modes[:, 0] != 0)
+        plan = ModeBranchAndBound(bnb_opt).solve(*args)
+        assert plan.status == "optimal"
+        assert plan.objective == pytest.approx(best, rel=1e-6)
+        # the plan is what the valve law does: its modes, step by step, equal the planned
+        chi = LAW.simulate(plan.U[:, 0], chi0)
+        moved = np.diff(np.r_[chi0, chi])
+        np.testing.assert_array_equal(np.sign(np.round(moved, 9)), plan.modes[:, 0])
+        np.testing.assert_allclose(chi, plan.X[1:, 0], atol=1e-6)
 
 
 def test_healthy_valves_get_no_binaries():
@@ -85,7 +88,7 @@ def test_switching_horizon_checks():
         HybridValveDynamics(model, 5, 0)
 
 
-SP = np.r_[np.full(10, 50.0), np.full(150, 60.0), np.full(150, 55.0)][:, None]
+SP = np.r_[np.full(10, 50.0), np.full(150, 60.0), np.full(150, 55.0)][None, :]
 Z0 = np.r_[50.0, xi_ss(50.0)]
 
 
@@ -95,7 +98,7 @@ def siso_plant():
 
 def final_offsets(res):
     ends = [159, 309]
-    return [abs(res.y[k, 0] - SP[k, 0]) for k in ends]
+    return [abs(res.outputs[0, k] - SP[0, k]) for k in ends]
 
 
 @pytest.mark.parametrize("kwargs", [dict(cost="standard", R=np.eye(1), S=np.eye(1)),
@@ -109,25 +112,25 @@ def test_se_reaches_each_set_point(kwargs):
     res = closed_loop(siso_plant(), se, SP, Z0)
     off = final_offsets(res)
     assert off[0] < 0.1 and off[1] < 0.05
-    assert all(s == "optimal" for s in res.status)
+    assert res.ok                          # optimal, DAQP nodes finished by Clarabel at worst
 
 
 def test_unaware_mpc_does_not_reach_the_set_points():
     su = StictionUnawareMPC(P, N=30, Q=QXI, QN=100 * QXI, R=np.eye(1), S=np.eye(1),
                             x0=xi_ss(50.0), u0=[50.0])
     res = closed_loop(siso_plant(), su, SP, Z0)
-    ptp, _ = interval_stats(res.y, res.y_sp, 1.0, window=50)
+    ptp, _ = interval_stats(res.outputs, res.y_sp, 1.0, window=50)
     assert ptp[1, 0] > 0.2 and ptp[2, 0] > 0.2          # a stick-slip limit cycle
 
 
 def test_pure_warm_start_reaches_targets_open_loop():
-    se = StictionEmbeddingMPC(P, LAW, N=30, Q=Q_SISO, QN=100 * Q_SISO, x0=Z0, u0=[50.0],
-                              Qs=np.eye(1), warm_start="four_move", pure_warm_start=True)
+    se = PureWarmStartMPC(P, LAW, N=30, Q=Q_SISO, QN=100 * Q_SISO, x0=Z0, u0=[50.0],
+                          Qs=np.eye(1))
     res = closed_loop(siso_plant(), se, SP, Z0)
     # the valve is parked exactly on its target; y follows with the process's lag
-    np.testing.assert_allclose(res.chi[[159, 309], 0], SP[[159, 309], 0], atol=1e-9)
+    np.testing.assert_allclose(res.chi[0, [159, 309]], SP[0, [159, 309]], atol=1e-9)
     np.testing.assert_allclose(final_offsets(res), 0.0, atol=1e-3)
-    assert set(res.status) == {"warm_start"}
+    assert {s.message for s in res.status} == {"pure warm start (24)"}
 
 
 @pytest.mark.parametrize("chi0, target", [(50.0, 60.0), (50.0, 53.0), (60.0, 44.0),
@@ -157,33 +160,30 @@ def test_quadruple_tank_se_tracks_without_oscillation_or_offset(solver):
     """Valve 1 sticky: [12.00, 12.19] -> [13, 13] -> back, 1500 s each (paper tuning),
     with either node solver of the branch and bound."""
     sp = np.vstack([np.tile([12.0, 12.19], (20, 1)), np.tile([13.0, 13.0], (300, 1)),
-                    np.tile([12.0, 12.19], (300, 1))])
+                    np.tile([12.0, 12.19], (300, 1))]).T
     plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
-                         valve(0.0, 0.0, dt=5.0, name="V2", offset=1)], PROC)
+                         valve(0.0, 0.0, dt=5.0, name="V2")], PROC)
     se = StictionEmbeddingMPC(PROC, HeStiction([6.0, 0.0], [2.0, 0.0]), N=50,
                               Q=np.diag([1e3, 1e3, 1, 1, 1e-6, 1e-6]), Qs=np.diag([10.0, 100.0]),
                               QN=100 * np.eye(6), x0=np.r_[CHI0, XI0], u0=CHI0, Nb=5,
                               warm_start="four_move", solver=solver)
-    mismatch = []
-    step = se.step
-    se.step = lambda y, s: (step(y, s), mismatch.append(se.last.valve_mismatch))[0]
     res = closed_loop(plant, se, sp, np.r_[CHI0, XI0])
-    ptp, off = interval_stats(res.y, res.y_sp, 5.0, window=200.0)
+    ptp, off = interval_stats(res.outputs, res.y_sp, 5.0, window=200.0)
     assert ptp[1:, 0].max() < 0.05
     assert off[1:].max() < 0.02
-    assert max(mismatch) < 1e-6
-    assert np.ptp(res.chi[:, 0]) > 1.0            # the sticky valve did move
+    assert res.valve_mismatch.max() < 1e-6
+    assert np.ptp(res.chi[0]) > 1.0               # the sticky valve did move
 
 
 def test_se_block_snapshot_restores_its_warm_start():
     """As a python-control block the SE-MPC re-steps a sample from a snapshot: the
     warm start in progress must be part of it, or a re-step would skip moves."""
-    se = StictionEmbeddingMPC(P, LAW, N=10, Q=Q_SISO, QN=100 * Q_SISO, x0=Z0, u0=[50.0],
-                              Qs=np.eye(1), warm_start="four_move", pure_warm_start=True)
+    se = PureWarmStartMPC(P, LAW, N=10, Q=Q_SISO, QN=100 * Q_SISO, x0=Z0, u0=[50.0],
+                          Qs=np.eye(1))
     y = P.h(Z0[1:])
-    snap = se._snapshot()
+    snap = se.snapshot()
     first = se.step(y, [60.0])
-    se._restore(snap)
+    se.restore(snap)
     np.testing.assert_array_equal(se.step(y, [60.0]), first)
     second = se.step(y, [60.0])
     assert not np.array_equal(second, first)        # the sequence went on
@@ -195,7 +195,7 @@ def test_first_move_of_a_stuck_valve_is_centered():
     se = StictionEmbeddingMPC(P, LAW, N=4, Q=Q_SISO, QN=100 * Q_SISO, x0=Z0, u0=[50.0],
                               Qs=np.eye(1))
     X = np.full((5, 4), 50.0)                       # the valve stays at 50: stuck
-    se.v_prev = np.array([54.0])
+    se.state.v_prev = np.array([54.0])
     U = np.array([[54.9], [55.0], [55.0], [55.0]])
     np.testing.assert_allclose(se._center_first_move(U, X, np.array([50.0]))[:, 0],
                                [50.0, 55.0, 55.0, 55.0])
@@ -211,6 +211,6 @@ def test_overestimated_static_friction_does_not_make_the_valve_hunt():
     band edge of the model would slip the real valve every sample."""
     from stictiontools.experiments import common
     res = common.run("SE", fs_hat=8.0, scale=0.3)
-    moves = np.count_nonzero(np.abs(np.diff(res.chi[:, 0])) > 1e-9)
+    moves = np.count_nonzero(np.abs(np.diff(res.chi[0])) > 1e-9)
     assert moves <= 12              # 6 here (two moves per set point); 140 of 140 samples
                                     # when the band-edge first move was applied

@@ -58,12 +58,30 @@ def test_operating_point_arguments():
         operating_point(proc)
     with pytest.raises(ValueError, match="chi"):
         operating_point(proc, chi=[1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="travel"):       # it gave chi2 = -46 %
+        operating_point(proc, y=[50.0, 1.0])
+    with pytest.raises(ValueError, match="travel"):
+        operating_point(proc, chi=[-5.0, -5.0])
+    with pytest.raises(ValueError, match="empty tank"):   # all-zero Jacobians there
+        operating_point(proc, chi=[0.0, 0.0])
+
+
+@pytest.mark.parametrize("Ts", [5.0, 60.0, 300.0])
+def test_any_sample_time_gives_the_true_equilibrium_and_a_stable_model(Ts):
+    """RK4 steps follow the tank's time constants: at Ts = 60 s one step was unstable
+    (spurious operating point, unstable linear model)."""
+    tank = QuadrupleTank()
+    proc = tank.discretize(Ts)
+    op = operating_point(proc, chi=[39.58, 38.15])
+    np.testing.assert_allclose(op.xi, tank.steady_state([39.58, 38.15]), atol=1e-6)
+    A = linearize(proc, op.xi, op.chi).A
+    assert np.abs(np.linalg.eigvals(A)).max() < 1.0
 
 
 def test_plant_jacobians_modes(rng):
     proc = QuadrupleTank().discretize(5.0)
     plant = hammerstein([valve(6.0, 2.0, dt=5.0, name="V1"),
-                         valve(0.0, 0.0, dt=5.0, name="V2", offset=1)], proc).hammerstein
+                         valve(0.0, 0.0, dt=5.0, name="V2")], proc).hammerstein
     z = np.r_[40.0, 38.0, 12.0, 12.2, 1.5, 1.4]
     for u1, (dx, du) in [(43.0, (1.0, 0.0)), (50.0, (1 - 1.99, 1.99))]:
         Az, Bz = plant_jacobians(plant, z, [u1, 38.5])

@@ -10,7 +10,7 @@ CHI_SS = [39.58, 38.15]
 
 @pytest.mark.parametrize("preset, xi_expected", [
     ("paper", [11.99, 12.19, 1.51, 1.42]),
-    ("table1", [12.77, 11.36, 1.20, 1.75]),     # Table 1's literal K (NOTES.md)
+    ("table1", [12.77, 11.36, 1.20, 1.75]),     # Table 1's literal K (docs/facts.md)
 ])
 def test_presets_steady_state(preset, xi_expected):
     np.testing.assert_allclose(QuadrupleTank(preset).steady_state(CHI_SS), xi_expected,
@@ -47,6 +47,8 @@ def test_float_rk4_equals_generic(rng):
             xi, chi = rng.uniform(-1, 19, 4), rng.uniform(-5, 100, 2)
             np.testing.assert_allclose(proc.f(xi, chi), proc.f_generic(xi, chi),
                                        rtol=1e-14, atol=1e-14)
+            for fast, ref in zip(proc.jacobians(xi, chi), proc.jacobians_generic(xi, chi)):
+                np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-14)
 
 
 def test_levels_never_negative_or_nan():

@@ -67,7 +67,7 @@ def test_travel_limits_after_law():
 
 
 def kano_describing_function(a, S, J):
-    """Choudhury, Thornhill and Shah (2005), as in NOTES.md."""
+    """Choudhury, Thornhill and Shah (2005), written out in docs/facts.md."""
     phi = np.arcsin((a - S) / a)
     A = (a / 2) * np.sin(2 * phi) - 2 * a * np.cos(phi) - a * (np.pi / 2 + phi) \
         + 2 * (S - J) * np.cos(phi)

@@ -1,7 +1,7 @@
 """The paper's studies, one module each: Figures 9, 12, 14, 15 and Table 2.
 
 Each exposes ``run(out_dir=None, quick=False, progress=False) -> dict`` returning the
-study's JSON object (DESIGN.md keys) and writing figures, JSON, CSV and a side-by-side
+study's JSON object (keys in docs/results.md) and writing figures, JSON, CSV and a side-by-side
 text table into `out_dir`.
 """
 STUDIES = ("fig9", "fig12", "fig14", "table2", "fig15")

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..blocks import hammerstein, valve
-from ..metrics import interval_stats, jcl, jcl_weights
+from ..metrics import interval_stats, jcl, jcl_weights, plain_measures
 from ..mpc import StictionEmbeddingMPC, StictionInversionMPC, StictionUnawareMPC
 from ..processes import QuadrupleTank
 from ..simulate import closed_loop
@@ -28,7 +28,8 @@ TUNING = {
                R=np.diag([1e3, 1e3]), QN=100 * np.eye(4)),
 }
 TUNING["SI"] = TUNING["NMPC-SF"] = TUNING["SU"]
-#: EKF of all formulations (the paper prints none; the authors' own default, NOTES.md):
+TUNING["SE-paper"] = TUNING["SE"]
+#: EKF of all formulations (the paper prints none; the authors' own default, docs/facts.md):
 #: Q_kf = blkdiag(1e-5 I, I_d), P0 = Q_kf, R_kf = R_wn with a floor of 1e-4 when the
 #: noise is zero (a Kalman filter needs R_kf > 0)
 R_FLOOR = 1e-4
@@ -47,10 +48,10 @@ SETPOINTS = [([12.00, 12.19], 20), ([13.0, 13.0], 150), ([12.5, 13.5], 150),
 
 
 def setpoint_schedule(schedule=None, scale=1.0):
-    """(T, 2) array of set points; `scale` shortens every interval (quick runs)."""
-    rows = [np.tile(sp, (max(2, int(round(n * scale))), 1))
+    """(2, T) array of set points; `scale` shortens every interval (quick runs)."""
+    cols = [np.tile(np.asarray(sp, float)[:, None], (1, max(2, int(round(n * scale)))))
             for sp, n in (schedule or SETPOINTS)]
-    return np.vstack(rows)
+    return np.hstack(cols)
 
 
 def tank():
@@ -62,11 +63,16 @@ def tank():
 def plant(fs=FS, fd=FD):
     proc, _ = tank()
     return hammerstein([valve(fs, fd, M, dt=TS, name="V1"),
-                        valve(0.0, 0.0, dt=TS, name="V2", offset=1)], proc)
+                        valve(0.0, 0.0, dt=TS, name="V2")], proc)
+
+
+#: the formulations of the studies: "SE" is the controller users get by default,
+#: "SE-paper" the paper's formulation on our MIQP (StictionEmbeddingMPC.paper)
+NAMES = ("NMPC-SF", "SU", "SI", "SE", "SE-paper")
 
 
 def controller(name, R_wn=0.0, fs_hat=FS, fd_hat=FD, R_kf=None):
-    """One of NMPC-SF, SU, SI, SE with the paper's tuning, as a fresh object.
+    """One of :data:`NAMES` with the paper's tuning, as a fresh object.
 
     The EKF's R_kf is R_wn (floored at :data:`R_FLOOR`) as in the paper, or `R_kf`."""
     proc, xi0 = tank()
@@ -75,13 +81,13 @@ def controller(name, R_wn=0.0, fs_hat=FS, fd_hat=FD, R_kf=None):
         return StictionUnawareMPC(proc, N=N, x0=xi0, u0=CHI0, ekf_R=ekf_R, **TUNING[name])
     law = HeStiction([fs_hat, 0.0], [fd_hat, 0.0], M)
     if name == "SI":
-        return StictionInversionMPC(proc, CHI0, law, N=N, x0=xi0, u0=CHI0, ekf_R=ekf_R,
-                                    **TUNING["SI"])
-    if name == "SE":
-        return StictionEmbeddingMPC(proc, law, N=N, x0=np.r_[CHI0, xi0], u0=CHI0,
-                                    ekf_R=ekf_R, warm_start="four_move", Nb=NB_STUDY,
-                                    solver=SE_SOLVER, **TUNING["SE"])
-    raise ValueError(f"controller must be NMPC-SF, SU, SI or SE (got {name!r})")
+        return StictionInversionMPC(proc, law, chi_op=CHI0, N=N, x0=xi0, u0=CHI0,
+                                    ekf_R=ekf_R, **TUNING["SI"])
+    if name in ("SE", "SE-paper"):
+        make = StictionEmbeddingMPC if name == "SE" else StictionEmbeddingMPC.paper
+        return make(proc, law, N=N, x0=np.r_[CHI0, xi0], u0=CHI0, ekf_R=ekf_R,
+                    warm_start="four_move", Nb=NB_STUDY, solver=SE_SOLVER, **TUNING["SE"])
+    raise ValueError(f"controller must be one of {', '.join(NAMES)} (got {name!r})")
 
 
 def run(name, R_wn=0.0, seed=0, fs_hat=FS, fd_hat=FD, scale=1.0, progress=False,
@@ -97,13 +103,22 @@ def run(name, R_wn=0.0, seed=0, fs_hat=FS, fd_hat=FD, scale=1.0, progress=False,
 def score(name, res, chi_se):
     """J_CL (29) with S_p, R_p of the formulation, in units of 1e7 as in Table 2."""
     S_p, R_p = jcl_weights(name, TUNING[name])
-    return jcl(res.y, res.y_sp, res.chi, chi_se, S_p, R_p) / 1e7
+    return jcl(res.outputs, res.y_sp, res.chi, chi_se, S_p, R_p) / 1e7
+
+
+def plain(res):
+    """Measures that need no reference run (:func:`~stictiontools.metrics.plain_measures`):
+    squared error of the true levels, travel and reversals of each valve."""
+    p = res.y_sp.shape[0]
+    r = plain_measures(np.asarray(res.xi)[:p], res.y_sp, res.chi)
+    return dict(sse=r["sse"], travel=r["travel"].tolist(),
+                reversals=r["reversals"].tolist())
 
 
 def summary(res, scale=1.0):
     """Oscillation over the last 200 s of each set-point interval (scaled with the
     intervals in shortened runs), offsets at their ends, solve times."""
-    ptp, off = interval_stats(res.y, res.y_sp, TS, window=200.0 * scale)
+    ptp, off = interval_stats(res.outputs, res.y_sp, TS, window=200.0 * scale)
     t = res.solve_time[1:]
     return dict(y1_peak_to_peak=float(ptp[1:, 0].max()),
                 max_final_offset=float(off[1:].max()),

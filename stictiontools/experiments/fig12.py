@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..blocks import hammerstein, valve
-from ..mpc import StictionEmbeddingMPC
+from ..mpc import PureWarmStartMPC, StictionEmbeddingMPC
 from ..processes import third_order_plant
 from ..simulate import closed_loop
 from ..valves import HeStiction
@@ -42,7 +42,8 @@ def _setup():
 
 
 def schedule(scale=1.0):
-    return np.concatenate([np.full(max(2, int(n * scale)), v) for v, n in SETPOINTS])[:, None]
+    """(1, T) set points of the SISO scenario; `scale` shortens each interval."""
+    return np.concatenate([np.full(max(2, int(n * scale)), v) for v, n in SETPOINTS])[None, :]
 
 
 def simulate(name, scale=1.0):
@@ -51,12 +52,12 @@ def simulate(name, scale=1.0):
     kw = dict(SCENARIOS[name])
     cost = kw.get("cost")
     kw.update(dict(R=np.eye(1), S=np.eye(1)) if cost == "standard" else dict(Qs=np.eye(1)))
-    se = StictionEmbeddingMPC(P, HeStiction(FS, FD, M), N=N, Q=Q, QN=100 * Q, x0=z0,
-                              u0=[50.0], **kw)
+    cls = PureWarmStartMPC if kw.pop("pure_warm_start", False) else StictionEmbeddingMPC
+    se = cls(P, HeStiction(FS, FD, M), N=N, Q=Q, QN=100 * Q, x0=z0, u0=[50.0], **kw)
     sp = schedule(scale)
     res = closed_loop(hammerstein(valve(FS, FD, M, dt=1.0, name="V"), P), se, sp, z0)
-    return dict(t=res.t.tolist(), y=res.y[:, 0].tolist(), y_sp=sp[:, 0].tolist(),
-                u=res.u[:, 0].tolist(), chi=res.chi[:, 0].tolist(),
+    return dict(t=res.time.tolist(), y=res.outputs[0].tolist(), y_sp=sp[0].tolist(),
+                u=res.inputs[0].tolist(), chi=res.chi[0].tolist(),
                 solve_time=res.solve_time.tolist())
 
 
@@ -96,10 +97,8 @@ def run(out_dir=None, quick=False, progress=False):
                      f" {s['valve_moves']:11d}   {PAPER[n]}")
     text = "\n".join(lines)
     if out_dir is not None:
-        import matplotlib.pyplot as plt
-
-        from ..plotting import save
-        fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        from ..plotting import figure, save
+        fig, ax = figure(2, 1, figsize=(9, 6), sharex=True)
         for n, r in runs.items():
             ax[0].plot(r["t"], r["y"], lw=1.1, label=n)
             ax[1].plot(r["t"], r["chi"], lw=1.1, label=n)

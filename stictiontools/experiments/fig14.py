@@ -16,15 +16,20 @@ PAPER_JCL = {"SU": 1.6510, "SI": 1.7459, "SE": 0.1009}
 
 def simulate(name, R_wn=0.0, seed=0, fs_hat=common.FS, fd_hat=common.FD, scale=1.0):
     res = common.run(name, R_wn, seed, fs_hat, fd_hat, scale)
-    return {k: getattr(res, k).tolist() for k in ("t", "y", "y_sp", "u", "chi", "solve_time")}
+    return {"t": res.time.tolist(), "y": res.outputs.tolist(), "y_sp": res.y_sp.tolist(),
+            "u": res.inputs.tolist(), "chi": res.chi.tolist(), "xi": res.xi.tolist(),
+            "solve_time": res.solve_time.tolist(),
+            "status_code": res.status_code.tolist()}
 
 
 class Run:
-    """A cached run (a dict of lists, as ``simulate`` returns) with array attributes."""
+    """A cached run (a dict of lists, as ``simulate`` returns) with array attributes
+    named as a closed-loop response's (``time``, ``outputs``, ``inputs``, ``chi``...)."""
 
     def __init__(self, d):
         for k, v in d.items():
             setattr(self, k, np.asarray(v))
+        self.time, self.outputs, self.inputs = self.t, self.y, self.u
 
 
 def nominal(out_dir=None, quick=False, progress=False):

@@ -8,7 +8,7 @@ def factor(name, W, n):
     """L with L'L = W for a PSD weight W (n x n): sum_squares(L @ e) = e' W e.
 
     sum_squares(L @ (x - p)) keeps cvxpy on the DPP fast path, where
-    quad_form(x - p, W) with a Parameter inside falls off it (NOTES.md).
+    quad_form(x - p, W) with a Parameter inside falls off it (docs/facts.md).
     """
     W = as_matrix(name, W, (n, n))
     if not np.allclose(W, W.T):

@@ -5,12 +5,16 @@ cvxpy canonicalizes a DPP problem into min 1/2 x'Px + q'x + d s.t. A x + b in K,
 MPC), :class:`CompiledQP` takes the affine maps theta -> (q, d, b) from cvxpy once and
 then solves each sample with a persistent solver, skipping cvxpy's 4-13 ms per call.
 """
+import functools
 import time
 from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
+
+from .condensed import CondensedQP
+from .errors import SolverError, Unfinished
 
 __all__ = ["CompiledQP", "SolverError", "Unfinished", "QPResult", "SOLVERS", "is_condensed"]
 
@@ -23,33 +27,54 @@ def is_condensed(solver):
     return solver == "daqp" or str(solver).startswith("qpsolvers:")
 
 
-class SolverError(RuntimeError):
-    """A QP solver failed, was not installed, or returned no usable point."""
-
-
-class Unfinished(SolverError):
-    """The condensed solver stopped without an answer (iteration limit, cycling)."""
-
-
 @dataclass
 class QPResult:
-    """Outcome of one solve; ``status`` in cvxpy's words, ``raw_status`` the solver's."""
+    """Outcome of one solve.
+
+    ``status`` is cvxpy's word ("optimal" or "optimal_inaccurate"), ``raw_status`` the
+    solver's own; ``fallback`` is empty, or why the documented fallback solver
+    (Clarabel on the full data) finished the solve.
+    """
 
     status: str
     objective: float
     solve_time: float
     iterations: int
     raw_status: str = ""
+    fallback: str = ""
 
 
+#: solver statuses that carry a usable point, in cvxpy's words
 _STATUS = {"solved": "optimal", "Solved": "optimal", "optimal": "optimal",
            "solved inaccurate": "optimal_inaccurate", "AlmostSolved": "optimal_inaccurate",
            "optimal_inaccurate": "optimal_inaccurate"}
 
 
-def _status(raw):
-    """cvxpy's word for a solver's status (a fallback's note kept in raw_status)."""
-    return _STATUS[raw.split(" (after")[0]]
+@functools.lru_cache(maxsize=None)
+def _known_settings(solver):
+    """Setting names of a solver, read from the solver itself."""
+    if solver == "osqp":
+        import osqp
+        work = osqp.OSQP()
+        one = sp.csc_matrix(np.eye(1))
+        work.setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), verbose=False)
+        return frozenset(k for k in dir(work.settings) if not k.startswith("_"))
+    if solver == "clarabel":
+        import clarabel
+        return frozenset(k for k in dir(clarabel.DefaultSettings()) if not k.startswith("_"))
+    import daqp
+    return frozenset(daqp.Model().settings)
+
+
+def _check_options(solver, opts):
+    """Refuse misspelled solver settings when the problem is built, not at its first
+    solve (cvxpy's and qpsolvers' keywords are theirs to check)."""
+    if not opts or solver not in ("osqp", "clarabel", "daqp"):
+        return
+    bad = sorted(set(opts) - _known_settings(solver))
+    if bad:
+        raise ValueError(f"solver_opts: {solver} has no setting "
+                         f"{', '.join(map(repr, bad))}")
 
 
 class CompiledQP:
@@ -156,8 +181,8 @@ class CompiledQP:
         self.x = None
         if solver == "auto":
             self.solver = "osqp" if self._fixed else "clarabel"
+        _check_options(self.solver, self.opts)
         if condensed:
-            from .condensed import CondensedQP
             cols = np.zeros(n, bool)
             for v in keep:
                 c = pp.var_id_to_col[v.id]
@@ -258,26 +283,35 @@ class CompiledQP:
                 if self._in_mats[p.id]:
                     mats = None
         P, A, q, d, b = self._data(th, mats)
-        obj = None
+        obj, fallback = None, ""
         if self._condensed is not None:
             try:
                 x, status, iters, obj = self._condensed.solve(P, A, q, d, b)
             except Unfinished as exc:
                 # a rare degenerate node: the interior point method on the full data,
-                # the documented fallback, noted in raw_status
+                # the documented fallback, recorded in the result
                 x, status, iters = self._solve_clarabel(P, A, q, b)
-                status, obj = f"{status} (after {exc})", None
+                obj, fallback = None, f"{exc}: finished by Clarabel"
+                self.fallbacks += 1
+        elif self.solver == "osqp":
+            try:
+                x, status, iters = self._solve_osqp(P, A, q, b)
+            except SolverError as exc:
+                # OSQP's infeasibility detection is a first-order test that bad
+                # scaling fools: the interior-point method decides, recorded
+                x, status, iters = self._solve_clarabel(P, A, q, b)
+                fallback = f"{exc}: finished by Clarabel"
                 self.fallbacks += 1
         else:
-            x, status, iters = (self._solve_osqp if self.solver == "osqp"
-                                else self._solve_clarabel)(P, A, q, b)
+            x, status, iters = self._solve_clarabel(P, A, q, b)
         if obj is None:
             obj = float(0.5 * x @ (P @ x + P.T @ x - P.diagonal() * x) + q @ x + d)
         self.x = x
         if write:
             for v, c in self._vars:
                 v.value = x[c:c + v.size].reshape(v.shape, order="F")
-        return QPResult(_status(status), obj, time.perf_counter() - t0, iters, status)
+        return QPResult(_STATUS[status], obj, time.perf_counter() - t0, iters, status,
+                        fallback)
 
     def value(self, var):
         """A Variable's value at the last solution (also when ``write=False``)."""

@@ -11,6 +11,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .errors import SolverError, Unfinished
+
 __all__ = ["CondensedQP"]
 
 #: DAQP exit flags that are not an optimum (its documentation)
@@ -47,7 +49,6 @@ class CondensedQP:
         else:
             import qpsolvers
             if backend not in qpsolvers.available_solvers:
-                from .compiled import SolverError
                 raise SolverError(f"qpsolvers has no solver {backend!r} installed "
                                   f"(available: {', '.join(qpsolvers.available_solvers)})")
         self.backend = backend
@@ -76,7 +77,6 @@ class CondensedQP:
             try:
                 self._lu = spla.splu(Aeq[:, dep].tocsc())
             except RuntimeError as exc:           # singular: the states are not fixed
-                from .compiled import SolverError
                 raise SolverError(f"condensing: the equality rows do not fix the "
                                   f"eliminated variables ({exc})") from exc
             T[dep] = -self._lu.solve(Aeq[:, free].toarray())
@@ -121,9 +121,32 @@ class CondensedQP:
         return L, U
 
     def _hessian(self, P):
-        self._Pf = (P + P.T - sp.diags(P.diagonal())).tocsr()
-        H = self._T.T @ (self._Pf @ self._T)
-        self._H = 0.5 * (H + H.T)
+        """H = T' P T over the variables the objective touches only (a third of them
+        for the tank's SE-MPC: the dense product is the cost of a sample)."""
+        self._Pf = Pf = (P + P.T - sp.diags(P.diagonal())).tocsr()
+        rows = np.unique(Pf.indices)
+        Ts = self._T[rows]
+        H = Ts.T @ (Pf[rows][:, rows] @ Ts)
+        self._H = H = 0.5 * (H + H.T)
+        self._scale(H)
+
+    def _scale(self, H):
+        """Jacobi scaling w = D v (diag(D H D) = 1) and unit rows of C D.
+
+        The tank's node QPs weigh the valve moves 1e6 times more than the inputs;
+        unscaled, DAQP needs thousands of iterations or stops at its limit, scaled a
+        few dozen. A variable the objective does not see is scaled by its largest
+        constraint coefficient instead."""
+        h = np.diag(H).copy()
+        col = np.abs(self._C).max(axis=0) if self._C.size else np.ones(len(h))
+        seen = h > 1e-12 * max(h.max(initial=0.0), 1.0)
+        D = np.where(seen, 1.0 / np.sqrt(np.where(seen, h, 1.0)),
+                     1.0 / np.where(col > 0, col, 1.0))
+        Cs = self._C * D
+        r = np.abs(Cs).max(axis=1) if Cs.size else np.ones(0)
+        self._D, self._r = D, r
+        self._Hs = np.ascontiguousarray(D[:, None] * H * D[None, :])
+        self._Cs = np.ascontiguousarray(Cs / r[:, None])
 
     def _vectors(self, q, d, b):
         t0 = np.zeros(self.nx)
@@ -141,10 +164,9 @@ class CondensedQP:
         Raises
         ------
         SolverError
-            Infeasible; :class:`~.compiled.Unfinished` when DAQP stops without an
+            Infeasible; :class:`~.errors.Unfinished` when DAQP stops without an
             answer (iteration limit, cycling), for the caller's fallback.
         """
-        from .compiled import SolverError, Unfinished
         new_A = self._A is None or not (A is self._Aobj or np.array_equal(A.data, self._A))
         self._Aobj = A
         if new_A:
@@ -169,43 +191,63 @@ class CondensedQP:
         if len(dead) and (L[dead].max() > 1e-9 or U[dead].min() < -1e-9):
             raise SolverError("condensed QP: infeasible (a constraint on eliminated variables "
                               "only is violated)")
-        L, U = L[self._live], np.maximum(U, L)[self._live]
+        L, U = L[self._live] / self._r, np.maximum(U, L)[self._live] / self._r
         if self.backend != "daqp":
             return self._solve_qpsolvers(L, U)
-        if self.model is None:
+        fs = self._D * self._f
+        warm = self.model is not None
+        if warm:
+            self.model.update(f=fs if new_f else None, bupper=U, blower=L)
+            v, _, flag, info = self.model.solve()
+            if flag != 1:             # a stale active set can cycle: once more, cold
+                self.model, warm = None, False
+        if not warm:
             self.model = self._daqp.Model()
             s = dict(self.model.settings)
             s.update(self.settings)
             self.model.settings = s
-            flag, _ = self.model.setup(self._H, self._f, self._C, U, L)
+            flag, _ = self.model.setup(self._Hs, fs, self._Cs, U, L)
             if flag < 0:
                 self.model = None
                 raise SolverError(f"DAQP setup failed (exit flag {flag})")
-        else:
-            self.model.update(f=self._f if new_f else None, bupper=U, blower=L)
-        w, _, flag, info = self.model.solve()
+            v, _, flag, info = self.model.solve()
+        w = self._D * v
         if flag != 1:
             self.model = None              # start the next solve from scratch
             if flag == -1:
                 raise SolverError("DAQP returned infeasible (-1)")
             raise Unfinished(f"DAQP {_FLAGS.get(flag, flag)}")
         x = self._T @ w + self._t0
+        self._verify(A, b, x)
         obj = float(0.5 * w @ (self._H @ w) + self._f @ w + self._c)
         return x, "optimal", int(info["iterations"]), obj
+
+    def _verify(self, A, b, x, tol=1e-4):
+        """An answer counts only if it satisfies the full problem's rows (to `tol`
+        relative to each row's size): a badly scaled Hessian can make the dense solve
+        drift, and that must not pass as an optimum (the caller falls back to the
+        sparse interior-point solve)."""
+        r = A @ x + b
+        scale = 1.0 + np.abs(b) + abs(A) @ np.abs(x)
+        ne = self.ne
+        worst = max(np.max(np.abs(r[:ne]) / scale[:ne], initial=0.0),
+                    np.max(-r[ne:] / scale[ne:], initial=0.0))
+        if worst > tol:
+            raise Unfinished(f"DAQP answer violates the constraints by {worst:.1e}")
 
     def _solve_qpsolvers(self, L, U):
         from qpsolvers import dense_solvers, solve_qp, sparse_solvers
 
-        from .compiled import SolverError
         up, lo = np.isfinite(U), np.isfinite(L)
-        G = np.vstack([self._C[up], -self._C[lo]])
+        G = np.vstack([self._Cs[up], -self._Cs[lo]])
         h = np.concatenate([U[up], -L[lo]])
-        H = self._H
+        H = self._Hs
         if self.backend in sparse_solvers and self.backend not in dense_solvers:
             H, G = sp.csc_matrix(H), sp.csc_matrix(G)
-        w = solve_qp(H, self._f, G, h, solver=self.backend, **self.settings)
-        if w is None:
+        v = solve_qp(H, self._D * self._f, G, h, solver=self.backend, **self.settings)
+        if v is None:
             raise SolverError(f"qpsolvers/{self.backend} found no solution")
+        w = self._D * v
         x = self._T @ w + self._t0
         obj = float(0.5 * w @ (self._H @ w) + self._f @ w + self._c)
         return x, "optimal", -1, obj

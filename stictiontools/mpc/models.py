@@ -9,7 +9,8 @@ import numpy as np
 from .._checks import as_finite
 from ..linearize import operating_point, stack_jacobians
 
-__all__ = ["UnawareModel", "LinearModel", "EmbeddingModel", "check_detectability"]
+__all__ = ["UnawareModel", "LinearModel", "EmbeddingModel", "FrictionModel",
+           "check_detectability"]
 
 
 def check_detectability(A, Bd, C):
@@ -96,11 +97,20 @@ class EmbeddingModel(_Model):
     def __init__(self, valve, process):
         if valve.m != process.m and valve.fs.shape != ():
             raise ValueError(f"valve has {valve.m} valves, the process {process.m} inputs")
-        self.valve, self.process = valve, process
+        self.process = process
         m = process.m
         self.n, self.m, self.p, self.nd = m + process.n, m, process.p, m
         self.C = np.hstack([np.zeros((process.p, m)), process.C])
         self.dt = process.dt
+        self.set_valve(valve)
+
+    def set_valve(self, valve):
+        """Use another valve law (an adapted fS_hat, fD_hat): :attr:`valves` follows,
+        and :attr:`law`, the same law with one entry per valve (for plans (N, m))."""
+        from ..valves import HeStiction
+        self.valve = valve
+        self.valves = v = valve.params(self.m)
+        self.law = HeStiction(v.fs, v.fd, v.M, v.limits)
 
     def check(self, x, u):
         """Detectability of the process part with B_d = B. The valve positions are
@@ -122,3 +132,44 @@ class EmbeddingModel(_Model):
         A, B = self.process.jacobians(x[m:], chi + d)
         Fx, Fu = stack_jacobians(dx, du, A, B)
         return Fx, Fu, np.vstack([np.zeros((m, m)), B])
+
+
+class FrictionModel(EmbeddingModel):
+    """Model (9) whose disturbance vector also carries the sticky valves' fD offsets.
+
+    d = [d_u (m), dfD (m_sticky)]: d_u is the input disturbance of (9), dfD shifts the
+    dynamic friction of the valve law (fD + dfD, kept in [0, fS]). A slip lands at
+    chi + M (e - sign(e) (fD + dfD)): each landing the measurements see informs dfD,
+    the same offset at every slip, while a stuck valve says nothing about it. An EKF
+    on this model learns fD as a parameter, and the valve positions stay what the
+    valve law makes of the applied inputs.
+
+    Parameters
+    ----------
+    valve : HeStiction
+    process : DiscreteProcess
+    """
+
+    def __init__(self, valve, process):
+        super().__init__(valve, process)
+        self.nd = self.m + len(self.valves.sticky)
+
+    def _dfd(self, d):
+        dfd = np.zeros(self.m)
+        dfd[self.valves.sticky] = d[self.m:]
+        return dfd
+
+    def f(self, x, u, d):
+        m = self.m
+        chi, _ = self.law.step_with_fd(x[:m], u, self._dfd(d))
+        return np.concatenate([chi, self.process.f(x[m:], chi + d[:m])])
+
+    def jacobians(self, x, u, d):
+        m = self.m
+        chi, g = self.law.step_with_fd(x[:m], u, self._dfd(d))
+        dx, du = (np.broadcast_to(v, (m,)) for v in self.law.partials(x[:m], u))
+        A, B = self.process.jacobians(x[m:], chi + d[:m])
+        Fx, Fu = stack_jacobians(dx, du, A, B)
+        Gfd = np.diag(g)[:, self.valves.sticky]             # dchi/d(dfD)
+        Fd = np.block([[np.zeros((m, m)), Gfd], [B, B @ Gfd]])
+        return Fx, Fu, Fd

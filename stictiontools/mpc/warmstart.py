@@ -116,3 +116,54 @@ def plan_modes(law, chi_prev, U):
         modes[i] = law.mode(chi, u)
         chi = law.step(chi, u)
     return modes
+
+
+class WarmStart:
+    """The warm start of the stiction-embedding MPC: when to make one, and the plan.
+
+    A warm start is made when the target of a sticky valve moved by more than `tol`
+    since the last one (a new set point, Section 3.3); the caller keeps that target in
+    its state (:meth:`is_new` takes and returns it).
+
+    Parameters
+    ----------
+    kind : {"four_move", "optimization"}
+        The sequence (23)/(24), or the solution of (20)-(21).
+    valves : ValveParams
+        The controller's valve model.
+    a : float
+        First-move amplitude factor of (23), a > 2.
+    N : int
+        Length of the plans.
+    tol : float, default 0.05
+        Target change (% of travel) that counts as new.
+    """
+
+    def __init__(self, kind, valves, a, N, tol=0.05):
+        if kind not in ("four_move", "optimization"):
+            raise ValueError(f"warm_start must be None, 'four_move' or 'optimization' "
+                             f"(got {kind!r})")
+        self.kind, self.valves, self.a, self.N, self.tol = kind, valves, a, N, tol
+
+    def is_new(self, last_target, x_ss):
+        """(new?, the target to remember) for the valve targets in `x_ss`."""
+        S = self.valves.sticky
+        now = np.asarray(x_ss, float)[S]
+        if last_target is None or np.abs(last_target - now).max() > self.tol:
+            return True, now.copy()
+        return False, last_target
+
+    def sequence(self, u_prev, chi_prev, x_ss, u_ss):
+        """Warm-start plan (N, m): the moves on the sticky valves, u_ss elsewhere."""
+        v = self.valves
+        U = np.tile(np.asarray(u_ss, float), (self.N, 1))
+        for j in v.sticky:
+            fs, fd, M = v.fs[j], v.fd[j], v.M[j]
+            if self.kind == "optimization":
+                seq = optimal_four_moves(chi_prev[j], x_ss[j], fs, fd, M)
+            else:
+                seq = four_move_sequence(u_prev[j], chi_prev[j], x_ss[j], fs, fd, M,
+                                         self.a, 4)
+            k = min(4, self.N)
+            U[:k, j], U[k:, j] = seq[:k], seq[-1]
+        return np.clip(U, *v.limits)

@@ -1,0 +1,112 @@
+"""The default stiction-embedding MPC under noise, plant-model mismatch and wrong
+friction: one test per mechanism, each failing without it (README, "The robust SE").
+
+Quadruple tank, valve 1 sticky (fS = 6, fD = 2, M = 1.99), Section 4.2 tuning, Nb = 3,
+the studies' set-point sequence shortened (or [13, 13] held for the mismatch case).
+"""
+import numpy as np
+import pytest
+
+from stictiontools import HeStiction, QuadrupleTank, closed_loop, hammerstein, valve
+from stictiontools.experiments import common
+from stictiontools.mpc import StictionEmbeddingMPC
+from stictiontools.mpc.estimator import ValveEKF
+
+PROC, XI0 = common.tank()
+Z0 = np.r_[common.CHI0, XI0]
+
+
+def se(fs_hat=6.0, fd_hat=2.0, R_wn=0.0, **kw):
+    return StictionEmbeddingMPC(PROC, HeStiction([fs_hat, 0.0], [fd_hat, 0.0], 1.99),
+                                N=50, Nb=3, x0=Z0, u0=common.CHI0, warm_start="four_move",
+                                ekf_R=max(R_wn, common.R_FLOOR) * np.eye(2),
+                                **common.TUNING["SE"], **kw)
+
+
+def run(ctrl, R_wn=0.0, scale=0.4, seed=0):
+    """The studies' set points, each interval shortened to `scale` but the first (20
+    samples at the operating point, in which the model shows it is good)."""
+    sched = [(sp, n if i == 0 else n * scale) for i, (sp, n) in enumerate(common.SETPOINTS)]
+    sp = common.setpoint_schedule(sched)
+    return closed_loop(common.plant(), ctrl, sp, Z0, v_cov=R_wn or None, seed=seed)
+
+
+def slips_per_100(res):
+    moves = np.abs(np.diff(res.chi[0])) > 1e-9
+    return 100.0 * moves.sum() / moves.size
+
+
+def mismatched_plant(f):
+    """Outlet areas f times the model's, pump gains / f, split factors 0.63 / 0.66."""
+    P = QuadrupleTank().params
+    tank = QuadrupleTank().with_params(a=tuple(f * np.array(P.a)), K=tuple(np.array(P.K) / f),
+                                       gamma=(0.63, 0.66))
+    return hammerstein([valve(6.0, 2.0, 1.99, dt=5.0, name="V1"),
+                        valve(0.0, 0.0, dt=5.0, name="V2")], tank.discretize(5.0))
+
+
+def mismatch_offset(ctrl, f=0.8, T=300):
+    res = closed_loop(mismatched_plant(f), ctrl, [13.0, 13.0], Z0, T=T)
+    return float(np.abs(res.outputs[:, -20:] - 13.0).mean(axis=1).max()), res
+
+
+def test_offset_free_under_plant_model_mismatch():
+    """Areas 0.8x, pump gains /0.8, split factors 0.63/0.66: the paper's SE ended
+    1.75 cm off; the default SE ends within 0.05 cm, every sample optimal."""
+    off, res = mismatch_offset(se())
+    assert off < 0.05, off
+    assert res.ok
+    assert mismatch_offset(StictionEmbeddingMPC.paper(
+        PROC, HeStiction([6.0, 0.0], [2.0, 0.0], 1.99), N=50, Nb=3, x0=Z0,
+        u0=common.CHI0, warm_start="four_move", **common.TUNING["SE"]))[0] > 0.5
+
+
+def test_valve_aware_estimator_keeps_the_valve_observable():
+    """Mechanism 1, the estimator: with the paper's EKF on model (9) the mismatch loads
+    into the valve position the plans rely on, and the loop never settles."""
+    assert mismatch_offset(se(estimator="ekf"))[0] > 0.5
+
+
+def test_bias_boost_lets_the_disturbance_follow_a_model_error():
+    ctrl = se()
+    assert isinstance(ctrl.ekf, ValveEKF)
+    ctrl.ekf.boost = 1.0                      # the disturbance as slow as under noise
+    assert mismatch_offset(ctrl)[0] > 0.05
+
+
+def test_margins_keep_noisy_plans_off_the_band_edge():
+    """Mechanism 2, margins: R_wn = 1e-3; with margins of 1e-3 only, an estimate a few
+    hundredths off turns planned sticks into slips and back (the valve hunts)."""
+    robust = slips_per_100(run(se(R_wn=1e-3), R_wn=1e-3))
+    edge = slips_per_100(run(se(R_wn=1e-3, stick_margin=1e-3, slip_margin=1e-3), R_wn=1e-3))
+    assert robust < 8.0 and edge > 3 * robust, (robust, edge)
+
+
+def test_hold_buys_no_slip_for_noise_sized_target_wander():
+    """Mechanism 3, the target hold: R_wn = 1e-2; without it the valve slips for
+    target changes the noise made."""
+    robust = slips_per_100(run(se(R_wn=1e-2), R_wn=1e-2, scale=1.0))
+    free = slips_per_100(run(se(R_wn=1e-2, hold=None), R_wn=1e-2, scale=1.0))
+    assert free > 2 * robust, (robust, free)
+
+
+@pytest.mark.parametrize("fd_hat", [1.0, 3.0], ids=["e_D=+1", "e_D=-1"])
+def test_fd_is_learned_from_the_landings(fd_hat):
+    """Mechanism 4, adaptation of fD: e_D = +-1; without it every landing misses by
+    M |e_D| = 2 % and the valve keeps correcting."""
+    learned = se(fd_hat=fd_hat)
+    res = run(learned)
+    assert abs(learned.state.fd[0] - 2.0) < 0.5 * abs(fd_hat - 2.0)     # toward the truth
+    assert slips_per_100(res) < 6.0
+    assert slips_per_100(run(se(fd_hat=fd_hat, adapt=False))) > 20.0
+
+
+def test_fs_is_raised_after_a_slip_that_did_not_happen():
+    """Mechanism 5, adaptation of fS with the landing gate: fS_hat = 4 for a valve of
+    fS = 6 (e_S = +2); a planned slip at |e| = 5 does not happen, fS_hat rises; with
+    no gate (settle = 1) the next slip goes out before the failure is seen."""
+    learned = se(fs_hat=4.0)
+    res = run(learned)
+    assert learned.state.friction.fs[0] >= 6.0 - 1e-9
+    assert slips_per_100(res) < 6.0
+    assert slips_per_100(run(se(fs_hat=4.0, settle=1))) > 20.0

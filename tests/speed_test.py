@@ -1,0 +1,71 @@
+"""Every speed-up gives the closed loop it replaced (to 1e-9): the float RK4
+sensitivities, the Hessian over the objective's variables only, one BLAS thread."""
+import contextlib
+
+import numpy as np
+import pytest
+
+import stictiontools.mpc.controllers as controllers
+from stictiontools import HeStiction, closed_loop
+from stictiontools.experiments import common
+from stictiontools.mpc import StictionEmbeddingMPC, StictionUnawareMPC
+from stictiontools.mpc.condensed import CondensedQP
+
+PROC, XI0 = common.tank()
+Z0 = np.r_[common.CHI0, XI0]
+SP = common.setpoint_schedule(scale=0.25)
+
+
+def se_loop():
+    se = StictionEmbeddingMPC(PROC, HeStiction([6.0, 0.0], [2.0, 0.0], 1.99), N=50, Nb=3,
+                              x0=Z0, u0=common.CHI0, warm_start="four_move",
+                              **common.TUNING["SE"])
+    return closed_loop(common.plant(), se, SP, Z0)
+
+
+def su_loop():
+    su = StictionUnawareMPC(PROC, N=50, x0=XI0, u0=common.CHI0, **common.TUNING["SU"])
+    return closed_loop(common.plant(0.0, 0.0), su, SP, Z0)
+
+
+def same(a, b):
+    """The levels to 1e-9 relative and the sticky valve's path to 1e-9 (% of travel);
+    the healthy valve's input, a continuous QP variable, agrees to the node QPs'
+    precision (measured 5e-8)."""
+    np.testing.assert_allclose(a.outputs, b.outputs, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(a.chi[0], b.chi[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.inputs, b.inputs, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("loop", [se_loop, su_loop], ids=["SE", "NMPC-SF"])
+def test_float_rk4_sensitivities_give_the_same_closed_loop(loop, monkeypatch):
+    fast = loop()
+    monkeypatch.setattr(type(PROC), "jacobians", type(PROC).jacobians_generic)
+    same(fast, loop())
+
+
+def test_one_blas_thread_gives_the_same_closed_loop(monkeypatch):
+    limited = se_loop()
+
+    class Free:
+        def limit(self, **kw):
+            return contextlib.nullcontext()
+    monkeypatch.setattr(controllers, "_blas", lambda: Free())
+    same(limited, se_loop())
+
+
+def test_hessian_over_the_objective_variables_equals_the_full_one(rng):
+    import scipy.sparse as sp
+    nx, nfree = 60, 12
+    cols = np.zeros(nx, bool)
+    cols[:nfree] = True
+    Aeq = sp.random(nx - nfree, nx, density=0.2, random_state=1) + sp.hstack(
+        [sp.csr_matrix((nx - nfree, nfree)), sp.eye(nx - nfree)])
+    cq = CondensedQP(nx - nfree, nx, cols, Aeq.tocsr())
+    cq._eliminate(sp.vstack([Aeq, sp.eye(nx)]).tocsr())
+    d = np.zeros(nx)
+    d[rng.choice(nx, 20, replace=False)] = rng.uniform(1, 5, 20)
+    P = sp.triu(sp.diags(d)).tocsc()
+    cq._hessian(P)
+    full = cq._T.T @ (np.diag(d) @ cq._T)
+    np.testing.assert_allclose(cq._H, full, rtol=1e-12, atol=1e-12)
