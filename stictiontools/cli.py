@@ -1,6 +1,7 @@
-"""The ``stictiontools`` command: linearize the tank (28), run a valve law, reproduce the paper.
+"""The ``stictiontools`` command: linearize the tank (28), run a valve law, reproduce the
+paper, diagnose stiction in recorded loops.
 
-linearize, valve, reproduce; bad input prints one line and exits with status 2.
+linearize, valve, reproduce, diagnose; bad input prints one line and exits with status 2.
 """
 import argparse
 import json
@@ -102,17 +103,21 @@ def _writable(out):
 def _reproduce(args):
     import time
 
-    from .experiments import STUDIES
+    from .experiments import EXTRA_STUDIES, STUDIES
 
     studies = STUDIES if args.study == "all" else (args.study,)
-    if args.study not in STUDIES + ("all",):
+    if args.study not in STUDIES + EXTRA_STUDIES + ("all",):
         raise ValueError(f"unknown study {args.study!r}; choose from "
-                         f"{', '.join(STUDIES + ('all',))}")
+                         f"{', '.join(STUDIES + EXTRA_STUDIES + ('all',))}")
     levels = None
     if args.noise_levels is not None:
         from .experiments.table2 import check_levels
         levels = check_levels(args.noise_levels)
     _writable(args.out)
+    if args.scheduler:
+        from .experiments.sweep import dask_client, use_scheduler
+        dask_client(args.scheduler).close()      # fail now, clearly, not mid-study
+        use_scheduler(args.scheduler)
     t0 = time.perf_counter()
     results = {}
     for name in studies:
@@ -129,6 +134,36 @@ def _reproduce(args):
                          else {"study": "all", "wall_time_s": wall, "studies": results}))
     else:
         print(f"{len(studies)} studies in {wall:.0f} s; files in {args.out}")
+
+
+def _diagnose(args):
+    from .diagnosis.batch import diagnose_files
+
+    if args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1 (got {args.jobs})")
+    results, errors = diagnose_files(args.paths, n_jobs=args.jobs, plot_dir=args.plot,
+                                     progress=not args.no_progress,
+                                     scheduler=args.scheduler)
+    for path, message in errors:
+        print(f"stictiontools diagnose: error: {message}", file=sys.stderr)
+    if args.json:
+        rows = []
+        for r in results:
+            d = r.to_dict()
+            if r.stiction is not True:
+                d["fs"] = d["fd"] = d["fs_std"] = d["fd_std"] = None
+            rows.append(d)
+        print(json.dumps(rows))
+    else:
+        for r in results:
+            verdict = {True: "stiction", False: "no stiction", None: "undetermined"}
+            fr = (f"  fS = {r.fs:.3g} +- {r.fs_std:.2g}, fD = {r.fd:.3g} +- {r.fd_std:.2g}"
+                  if r.stiction else "")
+            print(f"{r.loop}: {verdict[r.stiction]} (score {r.score:.2f}, "
+                  f"{'oscillating' if r.oscillating else 'not oscillating'}){fr}")
+    if errors:
+        raise ValueError(f"{len(errors)} of {len(errors) + len(results)} files could not "
+                         f"be diagnosed")
 
 
 def _parser():
@@ -156,14 +191,29 @@ def _parser():
     val.add_argument("--output", required=True, help="CSV with u and chi columns")
     val.set_defaults(func=_valve)
     rep = sub.add_parser("reproduce", help="the paper's studies: figures, tables")
-    rep.add_argument("study", help="fig9, fig12, fig14, table2, fig15 or all")
+    rep.add_argument("study", help="fig9, fig12, fig14, table2, fig15, all (these five) "
+                     "or robustness (its own: about N minutes on 2 cores)")
     rep.add_argument("--out", default="results", help="output directory (default results)")
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.add_argument("--quick", action="store_true",
                      help="shortened scenarios (the tests use them)")
     rep.add_argument("--noise-levels", type=float, nargs="+", default=None,
                      help="R_wn values of table2 (default the paper's eight)")
+    rep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on the Dask cluster at ADDRESS (tcp://host:8786); "
+                          "unreachable after 10 s: exit 2")
     rep.set_defaults(func=_reproduce)
+    dia = sub.add_parser("diagnose", help="stiction detection and fS, fD from loop records")
+    dia.add_argument("paths", nargs="+", metavar="PATH",
+                     help="CSV file (Time, PV, OP, SP) or a directory of them")
+    dia.add_argument("--json", action="store_true", help="print one JSON list")
+    dia.add_argument("--plot", default=None, metavar="DIR",
+                     help="write a PNG per loop (phase plot, time series) to DIR")
+    dia.add_argument("--jobs", type=int, default=2, help="parallel workers (default 2)")
+    dia.add_argument("--no-progress", action="store_true", help="no progress bar")
+    dia.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="diagnose on the Dask cluster at ADDRESS; unreachable: exit 2")
+    dia.set_defaults(func=_diagnose)
     return p
 
 

@@ -167,6 +167,37 @@ class HeStiction(_ValveLaw):
                       zip(*(np.atleast_1d(p).tolist() for p in
                             (self.fs, self.fd, self.M, self.healthy)))] if self.m <= 8 else None
 
+    @classmethod
+    def from_diagnosis(cls, result, limits=(0.0, 100.0)):
+        """He's law with the friction estimated from a loop record.
+
+        Parameters
+        ----------
+        result : Diagnosis or HammersteinFit
+            From :func:`stictiontools.diagnosis.diagnose` (or its ``model``). The
+            identification uses He's standard law, so M = 1; a loop diagnosed without
+            stiction gives a healthy valve.
+        limits : (float, float) or None, default (0, 100)
+            Travel limits.
+
+        Raises
+        ------
+        ValueError
+            An undetermined diagnosis (no friction to use).
+
+        Examples
+        --------
+        >>> from stictiontools.diagnosis import simulate_loop, diagnose
+        >>> d = diagnose(simulate_loop(40.0, 4.0, fs=0.0, fd=0.0, seed=3))
+        >>> HeStiction.from_diagnosis(d).healthy.item()
+        True
+        """
+        fs, fd = getattr(result, "fs", None), getattr(result, "fd", None)
+        if fs is None or fd is None:
+            raise ValueError(f"result: the diagnosis of {getattr(result, 'loop', '?')!r} "
+                             f"is undetermined; there is no friction estimate to use")
+        return cls(float(fs), min(float(fd), float(fs)), M=1.0, limits=limits)
+
     def __repr__(self):
         return (f"HeStiction(fs={self.fs.tolist()}, fd={self.fd.tolist()}, "
                 f"M={self.M.tolist()}, limits={self.limits})")

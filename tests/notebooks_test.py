@@ -16,7 +16,7 @@ BOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
 
 def test_the_tutorials_are_there():
-    assert [b.name[:2] for b in BOOKS] == ["01", "02", "03", "04", "05"]
+    assert [b.name[:2] for b in BOOKS] == ["01", "02", "03", "04", "05", "06"]
 
 
 @pytest.mark.parametrize("path", BOOKS, ids=[b.stem for b in BOOKS])

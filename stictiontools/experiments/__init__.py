@@ -5,3 +5,5 @@ study's JSON object (keys in docs/results.md) and writing figures, JSON, CSV and
 text table into `out_dir`.
 """
 STUDIES = ("fig9", "fig12", "fig14", "table2", "fig15")
+#: studies run on their own, not by ``reproduce all`` (too long for its 10 minutes)
+EXTRA_STUDIES = ("robustness",)

@@ -91,11 +91,13 @@ def controller(name, R_wn=0.0, fs_hat=FS, fd_hat=FD, R_kf=None):
 
 
 def run(name, R_wn=0.0, seed=0, fs_hat=FS, fd_hat=FD, scale=1.0, progress=False,
-        R_kf=None):
-    """Closed loop of one formulation on the tank (NMPC-SF on healthy valves)."""
+        R_kf=None, fs_true=FS, fd_true=FD):
+    """Closed loop of one formulation on the tank (NMPC-SF on healthy valves); the
+    plant's valve 1 has friction (`fs_true`, `fd_true`), the controller's model
+    (`fs_hat`, `fd_hat`)."""
     _, xi0 = tank()
     sp = setpoint_schedule(scale=scale)
-    pl = plant(0.0, 0.0) if name == "NMPC-SF" else plant()
+    pl = plant(0.0, 0.0) if name == "NMPC-SF" else plant(fs_true, fd_true)
     return closed_loop(pl, controller(name, R_wn, fs_hat, fd_hat, R_kf), sp, np.r_[CHI0, xi0],
                        v_cov=R_wn if R_wn > 0 else None, seed=seed, progress=progress)
 

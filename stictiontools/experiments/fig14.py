@@ -14,8 +14,10 @@ NAMES = ("NMPC-SF", "SU", "SI", "SE")
 PAPER_JCL = {"SU": 1.6510, "SI": 1.7459, "SE": 0.1009}
 
 
-def simulate(name, R_wn=0.0, seed=0, fs_hat=common.FS, fd_hat=common.FD, scale=1.0):
-    res = common.run(name, R_wn, seed, fs_hat, fd_hat, scale)
+def simulate(name, R_wn=0.0, seed=0, fs_hat=common.FS, fd_hat=common.FD, scale=1.0,
+             fs_true=common.FS, fd_true=common.FD):
+    res = common.run(name, R_wn, seed, fs_hat, fd_hat, scale, fs_true=fs_true,
+                     fd_true=fd_true)
     return {"t": res.time.tolist(), "y": res.outputs.tolist(), "y_sp": res.y_sp.tolist(),
             "u": res.inputs.tolist(), "chi": res.chi.tolist(), "xi": res.xi.tolist(),
             "solve_time": res.solve_time.tolist(),

@@ -1,0 +1,117 @@
+"""Stiction diagnosis benchmark: ISDB loops against their labels, the Pisa records'
+consistency, simulated loops with known friction, and the time per loop.
+
+    python benchmarks/diagnosis.py [--isdb DIR] [--pisa DIR] [--sim N] [--json]
+
+ISDB: the International Stiction Data Base (Jelali and Huang, Detection and Diagnosis
+of Stiction in Control Loops, Springer 2010) exported to CSV with a labels.csv
+(loop, sector, label). Pisa: SACAC repository records stiction-P-oilgas-DB-1..7
+(Bacci di Capaci 2018; Bauer et al., Ind. Eng. Chem. Res. 58 (2019) 11430). Neither
+ships with stictiontools; point --isdb and --pisa at your copies. Simulated loops are
+generated (random_loops, seed 11). The last line with --json is one JSON object.
+"""
+import argparse
+import csv
+import glob
+import json
+import os
+import time
+
+import numpy as np
+from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
+
+from stictiontools.diagnosis import diagnose, random_loops, read_csv
+
+
+def _timed(rec):
+    with threadpool_limits(1):
+        t = time.perf_counter()
+        d = diagnose(rec)
+        return d, time.perf_counter() - t, rec.n
+
+
+def _run(records, jobs):
+    return Parallel(n_jobs=jobs)(delayed(_timed)(r) for r in records)
+
+
+def balanced(pred, truth):
+    pred, truth = np.asarray(pred, object), np.asarray(truth, bool)
+    tpr = np.mean([p is True for p in pred[truth]]) if truth.any() else np.nan
+    tnr = np.mean([p is False for p in pred[~truth]]) if (~truth).any() else np.nan
+    return float((tpr + tnr) / 2), float(tpr), float(tnr)
+
+
+def confusion(pred, truth):
+    out = {}
+    for t_name, t in (("stiction", True), ("no stiction", False)):
+        row = [p for p, tt in zip(pred, truth) if tt == t]
+        out[t_name] = {"stiction": sum(p is True for p in row),
+                       "no stiction": sum(p is False for p in row),
+                       "undetermined": sum(p is None for p in row)}
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--isdb", default=None, help="directory of ISDB CSV files + labels.csv")
+    ap.add_argument("--pisa", default=None, help="directory of the Pisa records")
+    ap.add_argument("--sim", type=int, default=100, help="simulated loops (default 100)")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    report = {"blas_threads_per_worker": 1, "jobs": args.jobs}
+
+    if args.isdb:
+        with open(os.path.join(args.isdb, "labels.csv")) as fh:
+            labels = {r["loop"]: r["label"] == "stiction" for r in csv.DictReader(fh)}
+        names = sorted(labels)
+        res = _run([read_csv(os.path.join(args.isdb, n + ".csv")) for n in names], args.jobs)
+        pred = [d.stiction for d, _, _ in res]
+        truth = [labels[n] for n in names]
+        bacc, tpr, tnr = balanced(pred, truth)
+        report["isdb"] = {"loops": len(names), "balanced_accuracy": bacc, "tpr": tpr,
+                          "tnr": tnr, "confusion": confusion(pred, truth),
+                          "wrong": [n for n, p, t in zip(names, pred, truth) if p is not t]}
+        report["isdb_time"] = {"max_s": max(t for _, t, _ in res),
+                               "median_s": float(np.median([t for _, t, _ in res]))}
+        print(f"ISDB: balanced accuracy {bacc:.3f} (TPR {tpr:.3f}, TNR {tnr:.3f}) on "
+              f"{len(names)} loops; {report['isdb']['confusion']}")
+    if args.pisa:
+        files = sorted(glob.glob(os.path.join(args.pisa, "*.csv")))
+        res = _run([read_csv(f) for f in files], args.jobs)
+        fs = np.array([d.fs if d.fs is not None else np.nan for d, _, _ in res], float)
+        cv = float(np.std(fs) / np.mean(fs)) if np.all(np.isfinite(fs)) else None
+        report["pisa"] = {"records": len(files),
+                          "stiction": [d.stiction for d, _, _ in res],
+                          "fs": fs.tolist(), "fd": [d.fd for d, _, _ in res],
+                          "cv_fs": cv}
+        print(f"Pisa: {sum(d.stiction is True for d, _, _ in res)}/{len(files)} stiction; "
+              f"fS = {np.round(fs, 2).tolist()}, CV {cv}")
+    if args.sim:
+        loops = random_loops(args.sim, seed=11)
+        res = _run([r for r, _, _ in loops], args.jobs)
+        truth = [fs > 0 for _, fs, _ in loops]
+        pred = [d.stiction for d, _, _ in res]
+        acc = float(np.mean([p is t for p, t in zip(pred, truth)]))
+        ok = [d.stiction is True and abs(d.fs - fs) <= max(0.5, 0.2 * fs)
+              and abs(d.fd - fd) <= max(0.5, 0.3 * fs)
+              for (d, _, _), (_, fs, fd) in zip(res, loops) if fs > 0]
+        healthy_zero = [d.fs == 0.0 for (d, _, _), (_, fs, _) in zip(res, loops) if fs == 0]
+        t3000 = [t for _, t, n in res]
+        report["sim"] = {"loops": len(loops), "detection_accuracy": acc,
+                         "quantified_within_tolerance": float(np.mean(ok)),
+                         "healthy_fs_zero": float(np.mean(healthy_zero)),
+                         "confusion": confusion(pred, truth),
+                         "time_per_3000_samples_s": {"median": float(np.median(t3000)),
+                                                     "max": float(np.max(t3000))}}
+        print(f"simulated: detection accuracy {acc:.3f}; fS, fD within tolerance on "
+              f"{np.mean(ok):.3f} of sticky loops; healthy fS = 0 on "
+              f"{np.mean(healthy_zero):.3f}; time per 3000-sample loop median "
+              f"{np.median(t3000):.2f} s, max {np.max(t3000):.2f} s (1 BLAS thread)")
+    if args.json:
+        print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,235 @@
+"""Loop records (PV, OP, SP with a sample time) and the readers for them.
+
+The input of every diagnosis: a CSV file with columns Time, PV, OP, SP, or a loop of
+the International Stiction Data Base file ``isdb10.mat``. No paper equations here.
+"""
+import csv
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["LoopRecord", "read_csv", "read_isdb", "loop_files", "MIN_SAMPLES"]
+
+#: Shortest record a diagnosis accepts: fewer samples cannot show a limit cycle.
+MIN_SAMPLES = 100
+
+
+@dataclass(frozen=True)
+class LoopRecord:
+    """One control loop's routine data.
+
+    Parameters
+    ----------
+    name : str
+        Loop name (a CSV file's name without ``.csv``).
+    pv, op : array_like, shape (N,)
+        Process variable and controller output (the valve input), in the plant's units.
+    sp : array_like, shape (N,), optional
+        Set point; defaults to the mean of `pv` (a regulator at a constant set point).
+    ts : float, default 1.0
+        Sample time in seconds.
+    source : str, optional
+        Where the record came from (a path), for messages.
+
+    Examples
+    --------
+    >>> rec = LoopRecord("demo", pv=np.sin(np.arange(200) / 5), op=np.arange(200.0))
+    >>> rec.n, rec.ts, float(rec.sp[0]) == float(np.mean(rec.pv))
+    (200, 1.0, True)
+    """
+
+    name: str
+    pv: np.ndarray
+    op: np.ndarray
+    sp: np.ndarray = None
+    ts: float = 1.0
+    source: str = field(default="", compare=False)
+
+    def __post_init__(self):
+        where = self.source or self.name
+        arrays = {}
+        for key in ("pv", "op", "sp"):
+            value = getattr(self, key)
+            if value is None:
+                continue
+            try:
+                arr = np.asarray(value, dtype=float).ravel()
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}: {key.upper()} is not numeric") from None
+            arrays[key] = arr
+        n = len(arrays["pv"])
+        if "sp" not in arrays:
+            arrays["sp"] = np.full(n, np.nanmean(arrays["pv"]) if n else 0.0)
+        for key, arr in arrays.items():
+            if len(arr) != n:
+                raise ValueError(f"{where}: {key.upper()} has {len(arr)} samples, "
+                                 f"PV has {n}")
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise ValueError(f"{where}: {key.upper()} has {bad.size} missing or "
+                                 f"non-finite samples (first at row {bad[0]}); fill or "
+                                 f"cut the gap before diagnosing")
+        if n < MIN_SAMPLES:
+            raise ValueError(f"{where}: {n} samples, a diagnosis needs at least "
+                             f"{MIN_SAMPLES}")
+        if not (np.isfinite(self.ts) and self.ts > 0):
+            raise ValueError(f"{where}: sample time ts must be > 0 (got {self.ts!r})")
+        for key, arr in arrays.items():
+            object.__setattr__(self, key, arr)
+        object.__setattr__(self, "ts", float(self.ts))
+
+    @property
+    def n(self):
+        """Number of samples."""
+        return len(self.pv)
+
+    @property
+    def error(self):
+        """Control error SP - PV."""
+        return self.sp - self.pv
+
+
+def _column(header, name, where, required=True):
+    lowered = [h.strip().lower() for h in header]
+    if name in lowered:
+        return lowered.index(name)
+    if required:
+        raise ValueError(f"{where}: no {name.upper()} column (columns: "
+                         f"{', '.join(h.strip() for h in header)})")
+    return None
+
+
+def read_csv(path, name=None):
+    """Read a loop record from a CSV file with columns Time, PV, OP, SP.
+
+    Column names are case-insensitive, the delimiter is a comma or a semicolon and
+    extra columns are ignored. The sample time is the median step of the Time column
+    (irregular stamps are tolerated); without a Time column it is 1 (sample index).
+    Without an SP column the set point is the mean PV.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file.
+    name : str, optional
+        Loop name; default the file name without ``.csv``.
+
+    Returns
+    -------
+    LoopRecord
+
+    Raises
+    ------
+    ValueError
+        Naming the file and the problem: no PV or OP column, a non-numeric entry, a
+        missing value, fewer than 100 samples, a Time column that does not increase.
+    """
+    path = os.fspath(path)
+    name = name or os.path.splitext(os.path.basename(path))[0]
+    try:
+        with open(path, newline="") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror})") from None
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        raise ValueError(f"{path}: empty file")
+    delim = ";" if lines[0].count(";") > lines[0].count(",") else ","
+    rows = list(csv.reader(lines, delimiter=delim))
+    header, body = rows[0], rows[1:]
+    cols = {k: _column(header, k, path, required=k in ("pv", "op"))
+            for k in ("time", "pv", "op", "sp")}
+    data = {}
+    for key, j in cols.items():
+        if j is None:
+            continue
+        values = np.empty(len(body))
+        for i, row in enumerate(body):
+            cell = row[j].strip() if j < len(row) else ""
+            try:
+                values[i] = float(cell) if cell and cell.lower() != "nan" else np.nan
+            except ValueError:
+                raise ValueError(f"{path}: non-numeric {header[j].strip()!r} entry "
+                                 f"{cell!r} at data row {i + 1}") from None
+        data[key] = values
+    ts = 1.0
+    if "time" in data and len(data["time"]) >= 2:
+        steps = np.diff(data["time"])
+        if not np.all(np.isfinite(steps)) or np.median(steps) <= 0:
+            raise ValueError(f"{path}: the Time column does not increase")
+        ts = float(np.median(steps))
+    return LoopRecord(name, data["pv"], data["op"], data.get("sp"), ts, source=path)
+
+
+def read_isdb(path, sector=None):
+    """Read the loops of the ISDB file ``isdb10.mat`` (Jelali and Huang, 2010).
+
+    Parameters
+    ----------
+    path : str
+        The ``isdb10.mat`` file (``cdata.<sector>.loopN`` structures with fields Ts,
+        PV, OP, SP and comments).
+    sector : str, optional
+        Only this sector (for example ``"chemicals"``).
+
+    Returns
+    -------
+    dict of str to LoopRecord
+        Keyed ``"<sector>/loopN"``; each record's ``source`` holds the ISDB comment.
+    """
+    from scipy.io import loadmat
+
+    try:
+        mat = loadmat(path, squeeze_me=True, struct_as_record=False)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: cannot read as a MATLAB file ({exc})") from None
+    if "cdata" not in mat:
+        raise ValueError(f"{path}: no 'cdata' structure (not an ISDB file)")
+    cdata = mat["cdata"]
+    out = {}
+    for sec in getattr(cdata, "_fieldnames", []):
+        if sector is not None and sec != sector:
+            continue
+        group = getattr(cdata, sec)
+        for loop in getattr(group, "_fieldnames", []):
+            rec = getattr(group, loop)
+            fields = set(getattr(rec, "_fieldnames", []))
+            if not {"PV", "OP"} <= fields:
+                continue
+            sp = getattr(rec, "SP", None) if "SP" in fields else None
+            if sp is not None and np.size(sp) != np.size(rec.PV):
+                sp = None
+            ts = float(np.atleast_1d(getattr(rec, "Ts", 1.0))[0]) if "Ts" in fields else 1.0
+            comment = str(getattr(rec, "comments", "")) if "comments" in fields else ""
+            out[f"{sec}/{loop}"] = LoopRecord(f"{sec}/{loop}", rec.PV, rec.OP, sp,
+                                              ts if ts > 0 else 1.0, source=comment)
+    if not out:
+        raise ValueError(f"{path}: no loops found" +
+                         (f" in sector {sector!r}" if sector else ""))
+    return out
+
+
+def loop_files(paths):
+    """The CSV files named by `paths`: files as given, directories as their sorted
+    ``*.csv`` files.
+
+    Raises
+    ------
+    ValueError
+        A path that does not exist, or a directory without CSV files.
+    """
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    files = []
+    for p in map(os.fspath, paths):
+        if os.path.isdir(p):
+            found = sorted(f for f in os.listdir(p) if f.lower().endswith(".csv"))
+            if not found:
+                raise ValueError(f"{p}: directory without CSV files")
+            files += [os.path.join(p, f) for f in found]
+        elif os.path.exists(p):
+            files.append(p)
+        else:
+            raise ValueError(f"{p}: no such file or directory")
+    return files

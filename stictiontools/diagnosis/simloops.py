@@ -1,0 +1,112 @@
+"""Simulated loop records with known friction, for testing the diagnosis.
+
+A PI controller (SIMC tuning) on a first-order-plus-dead-time process with He's
+sticky valve (4), a slow load disturbance and measurement noise of a given SNR.
+"""
+import numpy as np
+from scipy.signal import lfilter
+
+from .records import LoopRecord
+
+__all__ = ["simulate_loop", "random_loops"]
+
+
+def _run(a, gain, theta, kc, ki, fs, fd, load, noise, sp, u0):
+    n = len(load)
+    y = np.empty(n)
+    u = np.empty(n)
+    x_hist = np.full(n + theta + 1, u0)
+    state, x, up, ep = 0.0, u0, u0, 0.0
+    healthy = fs == 0 and fd == 0
+    for k in range(n):
+        y[k] = sp + state + load[k] + noise[k]
+        e = sp - y[k]
+        uk = up + kc * (e - ep) + ki * e
+        uk = min(max(uk, -50.0), 150.0)
+        if healthy:
+            x = uk
+        else:
+            d = uk - x
+            if d > fs:
+                x = uk - fd
+            elif d < -fs:
+                x = uk + fd
+        x_hist[k + theta] = x
+        state = a * state + (1 - a) * gain * (x_hist[k] - u0)
+        u[k], up, ep = uk, uk, e
+    return y, u
+
+
+def simulate_loop(tau, theta, fs, fd, snr=20.0, n=3000, ts=1.0, gain=1.5,
+                  load_std=1.0, detune=1.0, seed=0, name=None):
+    """One loop record of a PI-controlled FOPTD process with a sticky valve.
+
+    Parameters
+    ----------
+    tau, theta : float
+        Time constant and dead time of the process, in seconds.
+    fs, fd : float
+        He's friction (M = 1) in % of OP; 0, 0 is a healthy valve.
+    snr : float, default 20
+        Signal-to-noise power ratio var(PV without noise) / var(noise).
+    n, ts : int, float
+        Number of samples and sample time.
+    gain : float, default 1.5
+        Process gain (PV units per % of valve travel).
+    load_std : float, default 1.0
+        Standard deviation of the slow load disturbance on PV (time constant 10 tau).
+    detune : float, default 1.0
+        Controller gain factor on SIMC tuning (tau_c = theta).
+    seed : int
+        Seed of the disturbance and noise draws.
+
+    Returns
+    -------
+    LoopRecord
+        With the truth in ``source``: ``"fs=..,fd=.."``.
+
+    Examples
+    --------
+    >>> rec = simulate_loop(30.0, 5.0, fs=4.0, fd=2.0, seed=1)
+    >>> rec.n, rec.ts, rec.source
+    (3000, 1.0, 'fs=4.0,fd=2.0')
+    """
+    rng = np.random.default_rng(seed)
+    a = float(np.exp(-ts / tau))
+    th = int(round(theta / ts))
+    kc = detune * tau / (gain * 2 * max(theta, ts))
+    ti = min(tau, 8 * max(theta, ts))
+    ki = kc * ts / ti
+    b = np.exp(-ts / (10 * tau))
+    load = lfilter([1.0], [1, -b], rng.normal(size=n + 500))[500:]
+    load *= load_std / (np.std(load) or 1.0)
+    sp, u0 = 50.0, 50.0
+    clean, _ = _run(a, gain, th, kc, ki, fs, fd, load, np.zeros(n), sp, u0)
+    sigma = np.std(clean) / np.sqrt(snr)
+    y, u = _run(a, gain, th, kc, ki, fs, fd, load, rng.normal(scale=sigma, size=n),
+                sp, u0)
+    return LoopRecord(name or f"sim{seed}", pv=y, op=u, sp=np.full(n, sp), ts=ts,
+                      source=f"fs={float(fs)},fd={float(fd)}")
+
+
+def random_loops(count, seed=0, sticky_fraction=0.5, fs_range=(1.0, 8.0)):
+    """Random loops over the ranges of the diagnosis benchmark.
+
+    Time constants 15-80 s, dead times 2-15 s, SNR 8-40, tuning factor 0.6-1.2;
+    a sticky loop draws fS uniformly in `fs_range` and fD uniformly in [0, fS].
+
+    Returns
+    -------
+    list of (LoopRecord, fs, fd)
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(count):
+        sticky = rng.uniform() < sticky_fraction
+        fs = float(rng.uniform(*fs_range)) if sticky else 0.0
+        fd = float(rng.uniform(0, fs)) if sticky else 0.0
+        rec = simulate_loop(tau=rng.uniform(15, 80), theta=rng.uniform(2, 15), fs=fs,
+                            fd=fd, snr=rng.uniform(8, 40), detune=rng.uniform(0.6, 1.2),
+                            seed=int(rng.integers(2**31)), name=f"sim{i:03d}")
+        out.append((rec, fs, fd))
+    return out

@@ -1,0 +1,173 @@
+"""One stiction verdict per loop from the oscillation test, Horch's and He's indices and
+the Hammerstein identification of He's law (4); the diagnosis result and ``diagnose``.
+
+The indices are combined by a fixed logistic score (coefficients in ``WEIGHTS``, fitted
+once on the ISDB loops and on simulated loops, never per loop; docs/diagnosis.md).
+"""
+from dataclasses import dataclass, asdict
+
+import numpy as np
+
+from .detection import curve_fit_index, horch_index
+from .hammerstein_id import fit_hammerstein, HammersteinFit
+from .oscillation import detect_oscillation, Oscillation
+from .records import LoopRecord
+
+__all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
+           "MAX_SAMPLES"]
+
+#: Records longer than this (after decimation) are cut to their last MAX_SAMPLES.
+MAX_SAMPLES = 4000
+
+#: Logistic weights of the score, on the features of :func:`features`.
+WEIGHTS = {"bias": -2.0, "evidence": 0.25, "improvement": 4.0, "horch": 1.0,
+           "curve_fit": 2.0, "regular": 0.5}
+
+#: A score within this distance of 0.5 is "undetermined".
+UNDETERMINED_BAND = 0.05
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """The diagnosis of one loop.
+
+    Attributes
+    ----------
+    loop : str
+        Loop name.
+    oscillating : bool
+        Thornhill's regular-oscillation test on the control error.
+    stiction : bool or None
+        The verdict; None is undetermined.
+    score : float
+        Probability-like stiction score in [0, 1].
+    fs, fd : float or None
+        He's friction (M = 1) in OP units; 0 without stiction, None undetermined.
+    fs_std, fd_std : float or None
+        Their uncertainty.
+    fit : float
+        Fit of the identified Hammerstein model (1 is perfect).
+    indices : dict
+        The individual indices (``horch``, ``curve_fit``, ``improvement``,
+        ``evidence``, ``regularity``, ``period``), for inspection.
+    model : HammersteinFit
+        The identified model (valve law and linear block), in decimated samples.
+    decimation : int
+        Samples of the record per sample of the analysis.
+    ts : float
+        Sample time of the record.
+    """
+
+    loop: str
+    oscillating: bool
+    stiction: object
+    score: float
+    fs: object
+    fd: object
+    fs_std: object
+    fd_std: object
+    fit: float
+    indices: dict
+    model: HammersteinFit
+    decimation: int
+    ts: float
+
+    def to_dict(self):
+        """A JSON-ready dict (the ``diagnose --json`` object of one loop)."""
+        d = {k: getattr(self, k) for k in ("loop", "oscillating", "stiction", "score",
+                                           "fs", "fd", "fs_std", "fd_std", "fit")}
+        d["indices"] = dict(self.indices)
+        d["model"] = asdict(self.model)
+        d["ts"] = self.ts
+        d["decimation"] = self.decimation
+        return d
+
+
+def _prepare(rec):
+    """Decimate (block means) so that one oscillation period spans <= ~60 samples,
+    then keep at most MAX_SAMPLES; returns op, pv, sp, factor, oscillation."""
+    osc = detect_oscillation(rec.error)
+    q = 1
+    if osc.period > 120:
+        q = int(osc.period // 60)
+    n = rec.n // q
+    block = lambda v: v[:n * q].reshape(n, q).mean(axis=1)
+    op, pv, sp = (block(v) for v in (rec.op, rec.pv, rec.sp))
+    if n > MAX_SAMPLES:
+        op, pv, sp = op[-MAX_SAMPLES:], pv[-MAX_SAMPLES:], sp[-MAX_SAMPLES:]
+    if q > 1:
+        osc = detect_oscillation(sp - pv)
+    return op, pv, sp, q, osc
+
+
+def features(rec):
+    """The indices of one record and its Hammerstein fit.
+
+    Returns
+    -------
+    feats : dict
+        ``evidence`` (tanh-compressed Hammerstein evidence), ``improvement`` (log),
+        ``horch``, ``curve_fit``, ``regular`` (1 if oscillating), ``regularity``,
+        ``period``.
+    fit : HammersteinFit
+    osc : Oscillation
+    q : int
+        Decimation factor.
+    """
+    op, pv, sp, q, osc = _prepare(rec)
+    fit = fit_hammerstein(op, pv)
+    period = osc.period if np.isfinite(osc.period) else np.nan
+    feats = {
+        "evidence": float(np.tanh(fit.evidence / 50.0)),
+        "improvement": float(np.log(fit.improvement)),
+        "horch": horch_index(op, pv, period),
+        "curve_fit": curve_fit_index(op, pv, period),
+        "regular": float(osc.oscillating),
+        "regularity": float(osc.regularity),
+        "period": float(period * q) if np.isfinite(period) else None,
+    }
+    return feats, fit, osc, q
+
+
+def _score(feats, weights=None):
+    w = WEIGHTS if weights is None else weights
+    z = w["bias"] + sum(w[k] * feats[k] for k in w if k != "bias")
+    return float(1.0 / (1.0 + np.exp(-z)))
+
+
+def diagnose(record, *, weights=None):
+    """Diagnose valve stiction in one loop record.
+
+    Parameters
+    ----------
+    record : LoopRecord
+        The loop (see :func:`read_csv`).
+    weights : dict, optional
+        Logistic weights (default :data:`WEIGHTS`).
+
+    Returns
+    -------
+    Diagnosis
+
+    Examples
+    --------
+    >>> from stictiontools.diagnosis import simulate_loop
+    >>> d = diagnose(simulate_loop(30.0, 5.0, fs=4.0, fd=2.0, seed=1))
+    >>> d.stiction, abs(d.fs - 4.0) < 0.8
+    (True, True)
+    """
+    if not isinstance(record, LoopRecord):
+        raise TypeError(f"record must be a LoopRecord (got {type(record).__name__})")
+    feats, fit, osc, q = features(record)
+    score = _score(feats, weights)
+    if abs(score - 0.5) < UNDETERMINED_BAND:
+        verdict = None
+    else:
+        verdict = bool(score > 0.5)
+    fs = fd = fs_std = fd_std = None
+    if verdict is True:
+        fs, fd, fs_std, fd_std = fit.fs, fit.fd, fit.fs_std, fit.fd_std
+    elif verdict is False:
+        fs = fd = fs_std = fd_std = 0.0
+    return Diagnosis(record.name, bool(osc.oscillating), verdict, score, fs, fd,
+                     fs_std, fd_std, fit.fit, feats, fit, q, record.ts)

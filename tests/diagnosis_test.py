@@ -1,0 +1,159 @@
+"""Stiction diagnosis on generated loops: readers, indices, Hammerstein identification,
+verdict, HeStiction.from_diagnosis and the ``diagnose`` command."""
+import json
+
+import numpy as np
+import pytest
+
+from stictiontools import HeStiction
+from stictiontools.cli import main
+from stictiontools.diagnosis import (LoopRecord, curve_fit_index, detect_oscillation,
+                                     diagnose, fit_hammerstein, he_positions, horch_index,
+                                     read_csv, simulate_loop)
+
+
+def write_csv(path, rec, delim=",", header=("Time", "PV", "OP", "SP"), extra=False):
+    cols = [np.arange(rec.n) * rec.ts, rec.pv, rec.op, rec.sp]
+    names = list(header)
+    if extra:
+        cols.append(np.zeros(rec.n))
+        names.append("Mode")
+    with open(path, "w") as fh:
+        fh.write(delim.join(names) + "\n")
+        for row in zip(*cols):
+            fh.write(delim.join(f"{v:.10g}" for v in row) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def sticky():
+    return simulate_loop(30.0, 5.0, fs=6.0, fd=3.0, snr=20.0, seed=2)
+
+
+@pytest.fixture(scope="module")
+def healthy():
+    return simulate_loop(40.0, 4.0, fs=0.0, fd=0.0, snr=20.0, seed=3)
+
+
+# ---- valve law used by the identification ---------------------------------------
+@pytest.mark.parametrize("fs, fd", [(0.0, 0.0), (3.0, 0.0), (4.0, 2.5), (2.0, 2.0)])
+def test_he_positions_is_hes_law_with_unit_overshoot(fs, fd):
+    u = 50 + np.cumsum(np.random.default_rng(4).normal(size=500))
+    expected = HeStiction(fs, fd, M=1.0, limits=None).simulate(u, x0=u[0])
+    np.testing.assert_allclose(he_positions(u, [fs], [fd])[0], expected, rtol=0, atol=1e-12)
+
+
+# ---- indices ----------------------------------------------------------------------
+def test_oscillation_of_a_sticky_loop_and_not_of_a_healthy_one(sticky, healthy):
+    assert detect_oscillation(sticky.error).oscillating
+    assert not detect_oscillation(healthy.error).oscillating
+
+
+def test_horch_and_curve_fit_indices_separate_shapes():
+    t = np.arange(3000)
+    square = np.sign(np.sin(2 * np.pi * t / 80))
+    triangle = np.cumsum(square) - np.mean(np.cumsum(square))
+    sine = np.sin(2 * np.pi * t / 80)
+    # OP a triangle a quarter period ahead of a square PV: stiction-like
+    assert horch_index(triangle, square, 80) > 0.8
+    assert curve_fit_index(triangle, square, 80) > 0.6
+    # PV in antiphase with a sinusoidal OP (aggressive tuning): not stiction-like
+    assert horch_index(sine, -sine, 80) < 0.1
+    assert curve_fit_index(sine, -sine, 80) < 0.45
+
+
+# ---- quantification -----------------------------------------------------------------
+def test_open_loop_friction_and_delay_are_recovered():
+    rng = np.random.default_rng(1)
+    op = 50 + np.cumsum(rng.normal(size=3000))
+    x = he_positions(op, [4.0], [1.5])[0]
+    from scipy.signal import lfilter
+    pv = lfilter([0.1], [1, -0.9], np.r_[np.zeros(4), x[:-4]])
+    fit = fit_hammerstein(op, pv + rng.normal(scale=0.02, size=pv.size))
+    assert abs(fit.fs - 4.0) <= 0.3 and abs(fit.fd - 1.5) <= 0.3
+    assert fit.delay == 4 and fit.improvement > 1.2 and fit.evidence > 50
+
+
+def test_sticky_loop_is_flagged_and_its_friction_recovered(sticky):
+    d = diagnose(sticky)
+    assert d.stiction is True and d.oscillating
+    assert abs(d.fs - 6.0) <= max(0.5, 0.2 * 6.0)
+    assert abs(d.fd - 3.0) <= max(0.5, 0.3 * 6.0)
+    assert 0 <= d.score <= 1 and d.fs_std >= 0
+
+
+def test_healthy_loop_is_not_flagged_and_gets_zero_friction(healthy):
+    d = diagnose(healthy)
+    assert d.stiction is False and d.fs == 0.0 and d.fd == 0.0
+    law = HeStiction.from_diagnosis(d)
+    assert bool(law.healthy.item())
+
+
+def test_from_diagnosis_feeds_the_estimate_to_a_valve_law(sticky):
+    d = diagnose(sticky)
+    law = HeStiction.from_diagnosis(d)
+    np.testing.assert_allclose([law.fs.item(), law.fd.item(), law.M.item()],
+                               [d.fs, d.fd, 1.0])
+
+
+# ---- readers --------------------------------------------------------------------------
+def test_csv_reader_semicolons_any_case_extra_columns(tmp_path, sticky):
+    path = write_csv(tmp_path / "loop7.csv", sticky, delim=";",
+                     header=("time", "Pv", "op", "sP"), extra=True)
+    rec = read_csv(path)
+    assert rec.name == "loop7" and rec.ts == 1.0 and rec.n == sticky.n
+    np.testing.assert_allclose(rec.pv, sticky.pv, rtol=1e-9)
+    np.testing.assert_allclose(rec.op, sticky.op, rtol=1e-9)
+
+
+@pytest.mark.parametrize("problem, message", [
+    ("no_pv", "no PV column"),
+    ("text", "non-numeric"),
+    ("short", "at least 100"),
+    ("nan", "missing"),
+])
+def test_bad_records_name_the_file_and_the_problem(tmp_path, sticky, problem, message):
+    path = tmp_path / f"{problem}.csv"
+    rec = sticky
+    if problem == "no_pv":
+        write_csv(path, rec, header=("Time", "Flow", "OP", "SP"))
+    elif problem == "short":
+        write_csv(path, LoopRecord("s", rec.pv[:150], rec.op[:150]))
+        lines = path.read_text().splitlines()[:60]
+        path.write_text("\n".join(lines) + "\n")
+    else:
+        write_csv(path, rec)
+        lines = path.read_text().splitlines()
+        cells = lines[10].split(",")
+        cells[1] = "bad" if problem == "text" else ""
+        lines[10] = ",".join(cells)
+        path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=message) as err:
+        read_csv(path)
+    assert str(path) in str(err.value)
+    assert main(["diagnose", str(path), "--no-progress"]) == 2
+
+
+def test_directory_without_csv_is_an_error(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("nothing")
+    assert main(["diagnose", str(tmp_path), "--no-progress"]) == 2
+    assert "without CSV" in capsys.readouterr().err
+
+
+# ---- the command ------------------------------------------------------------------------
+def test_diagnose_command_json_over_a_directory(tmp_path, capsys, sticky, healthy):
+    write_csv(tmp_path / "a_sticky.csv", sticky)
+    write_csv(tmp_path / "b_healthy.csv", healthy)
+    (tmp_path / "c_bad.csv").write_text("Time,OP\n1,2\n")
+    plots = tmp_path / "plots"
+    code = main(["diagnose", str(tmp_path), "--json", "--plot", str(plots),
+                 "--no-progress"])
+    out, err = capsys.readouterr()
+    assert code == 2 and "c_bad.csv" in err          # reported, the others went on
+    rows = json.loads(out)
+    assert [r["loop"] for r in rows] == ["a_sticky", "b_healthy"]
+    a, b = rows
+    assert a["stiction"] is True and a["oscillating"] is True and a["fs"] > 0
+    assert b["stiction"] is False and b["fs"] is None and b["fd"] is None
+    assert all(0 <= r["score"] <= 1 for r in rows)
+    assert sorted(p.name for p in plots.iterdir()) == ["a_sticky.png", "b_healthy.png"]
