@@ -124,9 +124,10 @@ class RK4Process(DiscreteProcess):
     """
 
     def __init__(self, rhs, rhs_jac, n, m, C, dt, nsub=1, lower=None,
-                 states=None, inputs=None, outputs=None, fast_f=None, fast_jac=None):
+                 states=None, inputs=None, outputs=None, fast_f=None, fast_jac=None,
+                 batch_jac=None):
         self.rhs, self.rhs_jac = rhs, rhs_jac
-        self._fast_f, self._fast_jac = fast_f, fast_jac
+        self._fast_f, self._fast_jac, self._batch_jac = fast_f, fast_jac, batch_jac
         self.n, self.m = n, m
         self.C = as_finite("C", C)
         self.p = self.C.shape[0]
@@ -176,6 +177,20 @@ class RK4Process(DiscreteProcess):
                 A[held], B[held] = 0.0, 0.0
             return A, B
         return self.jacobians_generic(xi, chi)
+
+    def jacobians_batch(self, XI, CHI):
+        """:meth:`jacobians` at K points at once: XI (K, n), CHI (K, m) -> A (K, n, n),
+        B (K, n, m). The same arithmetic, element by element, as the one-point call
+        (vectorized over the points, not reordered), so the results are equal."""
+        XI, CHI = np.asarray(XI, float), np.asarray(CHI, float)
+        if self._batch_jac is None:
+            A, B = zip(*(self.jacobians(x, c) for x, c in zip(XI, CHI)))
+            return np.array(A), np.array(B)
+        x, A, B = self._batch_jac(XI, CHI, self.dt / self.nsub, self.nsub)
+        if self.lower is not None:
+            held = x <= self.lower
+            A[held], B[held] = 0.0, 0.0
+        return A, B
 
     def jacobians_generic(self, xi, chi):
         """The RK4 sensitivities computed with :attr:`rhs_jac` (reference for any
@@ -491,6 +506,55 @@ class QuadrupleTank:
                   for j in range(2)] for i in range(4)]
         return [v if v > 0.0 else 0.0 for v in x], S, W
 
+    def _rk4_jac_batch(self, XI, CHI, h, nsub):
+        """:meth:`_rk4_jac_floats` vectorized over K points (XI (K, 4), CHI (K, 2)):
+        every element sees the same operations in the same order (tested equal)."""
+        g = self.params.g
+        g2 = 2 * g
+        o1, o2, o3, o4 = self._out.tolist()
+        x13, x24 = self._cross[0, 2], self._cross[1, 3]
+        i1, i2, i3, i4 = self._in_gains
+        u1, u2 = CHI[:, 0], CHI[:, 1]
+        b = (i1 * u1, i2 * u2, i3 * u2, i4 * u1)
+        K = len(XI)
+
+        def qd(v):
+            pos = v > 0
+            q = np.where(pos, np.sqrt(g2 * np.where(pos, v, 1.0)), 0.0)
+            d = np.where(pos, g / np.sqrt(g2 * np.maximum(v, 1e-9)), 0.0)
+            return q, d
+
+        x = XI.T.copy()                                  # (4, K)
+        S = np.broadcast_to(np.eye(4)[:, :, None], (4, 4, K)).copy()
+        W = np.zeros((4, 2, K))
+        h6 = h / 6.0
+        for _ in range(nsub):
+            stages, xs, dS, dW = [], x, S, W
+            for c in (0.5, 0.5, 1.0, None):
+                (q1, d1), (q2, d2), (q3, d3), (q4, d4) = (qd(v) for v in xs)
+                k = np.array([-o1 * q1 + x13 * q3 + b[0], -o2 * q2 + x24 * q4 + b[1],
+                              -o3 * q3 + b[2], -o4 * q4 + b[3]])
+                a00, a02, a11, a13 = -o1 * d1, x13 * d3, -o2 * d2, x24 * d4
+                a22, a33 = -o3 * d3, -o4 * d4
+                kS = np.array([a00 * dS[0] + a02 * dS[2], a11 * dS[1] + a13 * dS[3],
+                               a22 * dS[2], a33 * dS[3]])
+                kW = np.array([[a00 * dW[0, 0] + a02 * dW[2, 0] + i1,
+                                a00 * dW[0, 1] + a02 * dW[2, 1]],
+                               [a11 * dW[1, 0] + a13 * dW[3, 0],
+                                a11 * dW[1, 1] + a13 * dW[3, 1] + i2],
+                               [a22 * dW[2, 0], a22 * dW[2, 1] + i3],
+                               [a33 * dW[3, 0] + i4, a33 * dW[3, 1]]])
+                stages.append((k, kS, kW))
+                if c is not None:
+                    ch = c * h
+                    xs, dS, dW = x + ch * k, S + ch * kS, W + ch * kW
+            (k1, S1, W1), (k2, S2, W2), (k3, S3, W3), (k4, S4, W4) = stages
+            x = x + h6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            S = S + h6 * (S1 + 2 * S2 + 2 * S3 + S4)
+            W = W + h6 * (W1 + 2 * W2 + 2 * W3 + W4)
+        x = np.where(x > 0.0, x, 0.0)
+        return x.T, np.moveaxis(S, 2, 0).copy(), np.moveaxis(W, 2, 0).copy()
+
     def discretize(self, dt=5.0, nsub=None):
         """The RK4 map (27) at sample time `dt`.
 
@@ -517,7 +581,8 @@ class QuadrupleTank:
         return RK4Process(self.rhs, self.rhs_jacobians, 4, 2, self.C, dt, nsub,
                           lower=0.0, states=[f"xi[{i}]" for i in range(4)],
                           inputs=["chi[0]", "chi[1]"], outputs=["y[0]", "y[1]"],
-                          fast_f=self._rk4_floats, fast_jac=self._rk4_jac_floats)
+                          fast_f=self._rk4_floats, fast_jac=self._rk4_jac_floats,
+                          batch_jac=self._rk4_jac_batch)
 
 
 def third_order_plant(dt=1.0):

@@ -23,11 +23,17 @@ def cluster():
 JOBS = [(f"{n}_quick", dict(name=n, scale=0.1)) for n in ("SU", "SI", "SE")]
 
 
+def numbers(runs):
+    """Every recorded signal of the runs but the wall-clock solve times."""
+    return json.dumps({k: {f: v for f, v in r.items() if f != "solve_time"}
+                       for k, r in runs.items()}, sort_keys=True)
+
+
 def test_sweep_on_a_local_cluster_equals_the_local_sweep(cluster, tmp_path):
     local = sweep_mod.sweep(simulate, JOBS, tmp_path / "local", n_jobs=1)
     remote = sweep_mod.sweep(simulate, JOBS, tmp_path / "remote",
                              scheduler=cluster.scheduler_address)
-    assert json.dumps(local, sort_keys=True) == json.dumps(remote, sort_keys=True)
+    assert numbers(local) == numbers(remote)            # bit for bit
     with distributed.Client(cluster.scheduler_address) as client:
         worker_pids = set(client.run(os.getpid).values())
     ran_on = sweep_mod._on_cluster.last_worker_pids

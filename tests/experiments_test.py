@@ -100,3 +100,19 @@ def test_su_is_flat_in_noise_at_a_fixed_estimator(out):
     assert max(J.values()) < 2 * min(J.values())
     slow = common.score("SU", common.run("SU", R_kf=1e-3, scale=scale), chi_se)
     assert slow < J[0.0] / 10
+
+
+def test_robustness_map_quick(tmp_path):
+    from stictiontools.experiments import robustness
+    data, text = robustness.run(tmp_path, quick=True)
+    assert data["runs"] == 6 and (tmp_path / "robustness.png").exists()
+    med = data["median"]
+    for name in ("SU", "SI", "SE"):
+        cells = [c for row in med[name].values() for c in row.values()]
+        assert all(np.isfinite(c["sse"]) and c["sse"] >= 0 for c in cells)
+    # more static friction than the model knows makes every controller's error grow,
+    # and the unaware MPC, which ignores the valve, hunts (reverses) more than SE
+    for name in ("SU", "SI", "SE"):
+        assert med[name]["9/2"]["0"]["sse"] > 0
+    assert med["SU"]["9/2"]["0"]["reversals"] >= med["SE"]["9/2"]["0"]["reversals"]
+    assert set(data["best_by_sse"]["3/2"].values()) <= {"SU", "SI", "SE"}

@@ -40,8 +40,29 @@ def same(a, b):
 @pytest.mark.parametrize("loop", [se_loop, su_loop], ids=["SE", "NMPC-SF"])
 def test_float_rk4_sensitivities_give_the_same_closed_loop(loop, monkeypatch):
     fast = loop()
-    monkeypatch.setattr(type(PROC), "jacobians", type(PROC).jacobians_generic)
+    cls = type(PROC)
+    monkeypatch.setattr(cls, "jacobians", cls.jacobians_generic)
+    monkeypatch.setattr(cls, "jacobians_batch", lambda self, X, C: tuple(
+        np.array(v) for v in zip(*(self.jacobians_generic(x, c) for x, c in zip(X, C)))))
     same(fast, loop())
+
+
+def test_batched_sensitivities_equal_the_pointwise_ones_exactly(rng):
+    X = rng.uniform(0.0, 25.0, (50, 4))
+    X[3, 2] = X[7, 0] = 0.0                      # empty tanks: the clipped branch
+    C = rng.uniform(0.0, 100.0, (50, 2))
+    A, B = PROC.jacobians_batch(X, C)
+    for i in range(50):
+        a, b = PROC.jacobians(X[i], C[i])
+        assert np.array_equal(A[i], a) and np.array_equal(B[i], b)
+
+
+def test_batched_sensitivities_give_the_same_closed_loop(monkeypatch):
+    batched = se_loop()
+    cls = type(PROC)
+    monkeypatch.setattr(cls, "jacobians_batch", lambda self, X, C: tuple(
+        np.array(v) for v in zip(*(self.jacobians(x, c) for x, c in zip(X, C)))))
+    same(batched, se_loop())
 
 
 def test_one_blas_thread_gives_the_same_closed_loop(monkeypatch):

@@ -224,7 +224,7 @@ def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd):
 
 def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
                     fs_max=None, n_fs=16, n_fd=6, prefilter="difference", noise_c=None,
-                    noise_passes=2, noise_order=4):
+                    noise_passes=1, noise_order=4):
     """Identify He's law and a linear model from OP to PV.
 
     Parameters
@@ -253,7 +253,7 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     >>> x = he_positions(op, [4.0], [1.0])[0]
     >>> pv = lfilter([0.1], [1, -0.9], np.r_[np.zeros(3), x[:-3]])
     >>> f = fit_hammerstein(op, pv + rng.normal(scale=0.05, size=pv.size))
-    >>> abs(f.fs - 4.0) < 0.5, abs(f.fd - 1.0) < 0.5, f.delay
+    >>> bool(abs(f.fs - 4.0) < 0.5), bool(abs(f.fd - 1.0) < 0.5), f.delay
     (True, True, 3)
     """
     op = np.asarray(op, float)
@@ -285,7 +285,7 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     scale = float(ys @ ys / len(ys)) or 1.0
     improvement = float(j_lin / j_best) if j_best > 0 else 1.0
     return HammersteinFit(
-        fs=fs, fd=fd, fs_std=spread(allfs), fd_std=spread(allfd),
+        fs=float(fs), fd=float(fd), fs_std=spread(allfs), fd_std=spread(allfd),
         gain=float(gain), pole=float(pole), order=int(o + 1), delay=int(d),
         fit=float(1 - np.sqrt(j_best / scale)),
         linear_fit=float(1 - np.sqrt(j_lin / scale)),

@@ -20,8 +20,8 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -2.0, "evidence": 0.25, "improvement": 4.0, "horch": 1.0,
-           "curve_fit": 2.0, "regular": 0.5}
+WEIGHTS = {"bias": -3.233, "evidence": 3.329, "improvement": 0.753, "horch": 1.595,
+           "curve_fit": 1.641, "regular": 1.207}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
@@ -84,12 +84,14 @@ class Diagnosis:
 
 
 def _prepare(rec):
-    """Decimate (block means) so that one oscillation period spans <= ~60 samples,
+    """Decimate (block means) so that one oscillation period spans <= ~300 samples,
     then keep at most MAX_SAMPLES; returns op, pv, sp, factor, oscillation."""
     osc = detect_oscillation(rec.error)
     q = 1
-    if osc.period > 120:
-        q = int(osc.period // 60)
+    # He's law acts on the raw OP: block means distort it, so decimate only periods
+    # too long for the delay and pole grids
+    if osc.period > 400:
+        q = int(osc.period // 150)
     n = rec.n // q
     block = lambda v: v[:n * q].reshape(n, q).mean(axis=1)
     op, pv, sp = (block(v) for v in (rec.op, rec.pv, rec.sp))
@@ -152,9 +154,9 @@ def diagnose(record, *, weights=None):
     Examples
     --------
     >>> from stictiontools.diagnosis import simulate_loop
-    >>> d = diagnose(simulate_loop(30.0, 5.0, fs=4.0, fd=2.0, seed=1))
-    >>> d.stiction, abs(d.fs - 4.0) < 0.8
-    (True, True)
+    >>> d = diagnose(simulate_loop(30.0, 5.0, fs=6.0, fd=3.0, seed=2))
+    >>> d.stiction, bool(abs(d.fs - 6.0) < 1.2), bool(abs(d.fd - 3.0) < 1.8)
+    (True, True, True)
     """
     if not isinstance(record, LoopRecord):
         raise TypeError(f"record must be a LoopRecord (got {type(record).__name__})")

@@ -144,6 +144,7 @@ class CondensedQP:
                      1.0 / np.where(col > 0, col, 1.0))
         Cs = self._C * D
         r = np.abs(Cs).max(axis=1) if Cs.size else np.ones(0)
+        r = np.where(r > 0, r, 1.0)          # a row emptied by the elimination
         self._D, self._r = D, r
         self._Hs = np.ascontiguousarray(D[:, None] * H * D[None, :])
         self._Cs = np.ascontiguousarray(Cs / r[:, None])

@@ -85,9 +85,23 @@ class AffineSteps:
         """The time-invariant case: set c."""
         self.c.value = np.asarray(c, float)
 
-    def along(self, step, jacobians, x, W):
+    def along(self, step, jacobians, x, W, batch=None):
         """Linearize ``x+ = step(x, w)`` along W from x: A_i, B_i are the Jacobians at
-        (x_i, w_i), c_i = step(x_i, w_i) - A_i x_i - B_i w_i, x_{i+1} = step(x_i, w_i)."""
+        (x_i, w_i), c_i = step(x_i, w_i) - A_i x_i - B_i w_i, x_{i+1} = step(x_i, w_i).
+
+        `batch(X, W) -> (A, B)`, if given, computes the N Jacobians in one call along
+        the trajectory (the same numbers as `jacobians`, point by point)."""
+        if batch is not None:
+            X = [x]
+            for i in range(self.N):
+                X.append(step(X[-1], W[i]))
+            As, Bs = batch(np.array(X[:-1]), W)
+            for i in range(self.N):
+                A, B = As[i], Bs[i]
+                assign(self.A[i], A)
+                assign(self.B[i], B)
+                assign(self.c[i], X[i + 1] - A @ X[i] - B @ W[i])
+            return
         for i in range(self.N):
             A, B = jacobians(x, W[i])
             x_next = step(x, W[i])
