@@ -91,6 +91,27 @@ def test_fallback_on_iteration_limit_is_recorded():
     assert res.objective == pytest.approx(ref.objective, rel=1e-6)
 
 
+def test_non_finite_daqp_answer_falls_back_instead_of_passing(monkeypatch):
+    """NaN passes every comparison of the row check: it must be caught before it, or a
+    node with objective NaN becomes the branch and bound's incumbent."""
+    prob, lo, U, _ = mpc_problem(True, 5)
+    ref = CompiledQP(prob, "clarabel").solve()
+    dq = CompiledQP(prob, "daqp", keep=[U])
+    import types
+
+    import daqp
+
+    class NanModel(daqp.Model):
+        def solve(self):
+            v, obj, flag, info = super().solve()
+            return np.full_like(v, np.nan), obj, flag, info
+    monkeypatch.setattr(dq._condensed, "_daqp", types.SimpleNamespace(Model=NanModel))
+    res = dq.solve()
+    assert dq.fallbacks == 1 and res.fallback.startswith("DAQP returned a non-finite")
+    assert np.isfinite(res.objective)
+    assert res.objective == pytest.approx(ref.objective, rel=1e-6)
+
+
 def test_keep_is_required_and_checked():
     prob, lo, U, _ = mpc_problem(False, 6)
     with pytest.raises(ValueError, match="keep"):

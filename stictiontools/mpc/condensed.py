@@ -219,6 +219,9 @@ class CondensedQP:
                 raise SolverError("DAQP returned infeasible (-1)")
             raise Unfinished(f"DAQP {_FLAGS.get(flag, flag)}")
         x = self._T @ w + self._t0
+        if not np.all(np.isfinite(x)):
+            self.model = None              # NaN passes every comparison of _verify
+            raise Unfinished("DAQP returned a non-finite solution")
         self._verify(A, b, x)
         obj = float(0.5 * w @ (self._H @ w) + self._f @ w + self._c)
         return x, "optimal", int(info["iterations"]), obj
