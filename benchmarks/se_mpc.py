@@ -12,6 +12,13 @@ and with `--valves 2` valve 2 too (fS = 3, fD = 1); nominal and R_wn = 1e-3.
 
 The first case of the default run (one sticky valve, nominal) is the baseline of the
 printed ratios; `--json` prints one object on the last line.
+
+Where a sample's time goes (cProfile, one sticky valve, nominal, Nb = 5; shares of a
+sample): branch and bound about half (some 5 node QPs, each mostly DAQP's own
+iterations on ~60 variables and ~150 rows), the steady-state target about a sixth (two
+QPs), re-condensing the node QP after the re-linearization (Hessian and elimination,
+once a sample) about a seventh, cvxpy Parameter assignment most of the rest; the
+re-linearization itself, vectorized over the horizon, is now a few percent.
 """
 import argparse
 import json

@@ -82,6 +82,23 @@ class ValveBlock(control.NonlinearIOSystem):
 def valve(fs, fd, M=1.99, dt=1.0, limits=(0.0, 100.0), **kwargs):
     """A :class:`ValveBlock` with He's semiphysical law (4)/(5); see :class:`HeStiction`.
 
+    Parameters
+    ----------
+    fs, fd : float or array_like, shape (m,)
+        Static and dynamic friction of each valve (% of travel), 0 <= fd <= fs.
+    M : float or array_like, default 1.99
+        Slip overshoot factor, 0 < M < 2.
+    dt : float, default 1.0
+        Sample time of the block (must match the process's).
+    limits : (float, float) or None, default (0, 100)
+        Travel limits.
+    **kwargs
+        python-control keywords of the block: ``name``, ``inputs``, ``outputs``.
+
+    Returns
+    -------
+    ValveBlock
+
     Examples
     --------
     >>> v = valve(fs=[6.0, 0.0], fd=[2.0, 0.0], dt=5.0, name="valves")
@@ -96,6 +113,15 @@ class HammersteinPlant:
 
     Evaluates each block once per sample (what :mod:`stictiontools.simulate` uses);
     ``plant.iosys`` is the same plant as a python-control interconnection.
+
+    Parameters
+    ----------
+    valves : list of ValveBlock
+        The valve blocks, wired to the process inputs by position.
+    process : DiscreteProcess
+        The process (3) behind the valves.
+    iosys : HammersteinSystem, optional
+        The same plant as a python-control interconnection.
     """
 
     def __init__(self, valves, process, iosys=None):
@@ -148,6 +174,13 @@ class HammersteinSystem(control.InterconnectedSystem):
     the plant as data for the fast simulators, and a mode-aware :meth:`linearize`
     (``control.linearize(plant, ...)`` calls it): the valves' Jacobians in their
     active modes, never finite differences across a stick-band edge.
+
+    Parameters
+    ----------
+    syslist, connections, inplist, outlist, params, warn_duplicate, connection_type
+        As ``control.InterconnectedSystem``; built by :func:`hammerstein`.
+    **kwargs
+        ``name``, ``inputs``, ``outputs``, ``states``, ``dt``.
     """
 
     def linearize(self, x0, u0=None, t=0, params=None, eps=None, copy_names=False,

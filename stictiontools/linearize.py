@@ -18,7 +18,19 @@ __all__ = ["OperatingPoint", "operating_point", "linearize", "linearize_plant",
 
 @dataclass(frozen=True)
 class OperatingPoint:
-    """An equilibrium xi = f(xi, chi) with its output y = C xi."""
+    """An equilibrium xi = f(xi, chi) with its output y = C xi.
+
+    Attributes
+    ----------
+    xi : ndarray, shape (n,)
+        Process state at equilibrium.
+    chi : ndarray, shape (m,)
+        Valve positions that hold it.
+    y : ndarray, shape (p,)
+        Output C xi.
+    residual : float
+        |f(xi, chi) - xi|, how exactly the equilibrium holds.
+    """
 
     xi: np.ndarray
     chi: np.ndarray
@@ -163,7 +175,19 @@ def linearize(process, xi, chi, name=None):
 
 def stack_jacobians(dx, du, A, B):
     """Jacobians of z+ = [chi; f(xi, chi)], chi = phi(chi_prev, u), from the valve
-    partials (diagonals dx = dchi/dchi_prev, du = dchi/du) and the process's (A, B)."""
+    partials (diagonals dx = dchi/dchi_prev, du = dchi/du) and the process's (A, B).
+
+    Parameters
+    ----------
+    dx, du : array_like, shape (m,)
+        Valve partials of the active mode (:meth:`HeStiction.partials`).
+    A, B : ndarray, shapes (n, n), (n, m)
+        Process Jacobians at (xi, chi).
+
+    Returns
+    -------
+    Az, Bz : ndarray, shapes (m + n, m + n), (m + n, m)
+    """
     m, n = len(dx), A.shape[0]
     Az = np.block([[np.diag(dx), np.zeros((m, n))], [B * dx, A]])
     Bz = np.vstack([np.diag(du), B * du])

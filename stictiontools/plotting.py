@@ -11,7 +11,14 @@ __all__ = ["figure", "plot_closed_loops", "plot_fig9", "plot_sweep", "save"]
 
 
 def figure(nrows=1, ncols=1, **kwargs):
-    """A (figure, axes) pair like ``pyplot.subplots``, detached from pyplot."""
+    """A (figure, axes) pair like ``pyplot.subplots``, detached from pyplot.
+
+    Parameters
+    ----------
+    nrows, ncols : int, default 1
+    **kwargs
+        ``figsize`` and the keywords of ``Figure.subplots``.
+    """
     fig = Figure(figsize=kwargs.pop("figsize", None))
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
@@ -20,13 +27,28 @@ COLORS = {"NMPC-SF": "0.45", "SU": "tab:red", "SI": "tab:orange", "SE": "tab:blu
 
 
 def save(fig, path):
-    """Write `fig` to `path` (PNG) with a tight layout."""
+    """Write `fig` to `path` (PNG) with a tight layout.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : path-like
+    """
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
 
 def plot_closed_loops(results, path, title=""):
-    """Figure 14 style: levels with set points, controller outputs, valve positions."""
+    """Figure 14 style: levels with set points, controller outputs, valve positions.
+
+    Parameters
+    ----------
+    results : dict of str to ClosedLoopResponse
+        One run per controller name.
+    path : path-like
+        PNG file.
+    title : str, optional
+    """
     names = list(results)
     fig, ax = figure(3, 2, figsize=(11, 8), sharex=True)
     for name in names:
@@ -49,7 +71,15 @@ def plot_closed_loops(results, path, title=""):
 
 
 def plot_fig9(t, ut, u, chi, path):
-    """Figure 9: the inverse's input u~, its output u and the valve position chi."""
+    """Figure 9: the inverse's input u~, its output u and the valve position chi.
+
+    Parameters
+    ----------
+    t, ut, u, chi : array_like, shape (T,)
+        Time, desired position, inverse's output and valve position.
+    path : path-like
+        PNG file.
+    """
     fig, ax = figure(2, 1, figsize=(9, 5.5), sharex=True)
     ax[0].plot(t, ut, "k", lw=1.5, label="u~ (desired position)")
     ax[0].plot(t, chi, "tab:blue", lw=1, label="chi (valve position)")
@@ -66,7 +96,21 @@ def plot_fig9(t, ut, u, chi, path):
 
 
 def plot_sweep(x, series, path, xlabel, title, logx=False, paper=None):
-    """J_CL against a swept quantity, one line per formulation (with the paper's)."""
+    """J_CL against a swept quantity, one line per formulation (with the paper's).
+
+    Parameters
+    ----------
+    x : array_like
+        The swept values.
+    series : dict of str to array_like
+        J_CL per formulation.
+    path : path-like
+        PNG file.
+    xlabel, title : str
+    logx : bool, default False
+    paper : dict, optional
+        The paper's values per formulation, drawn dashed.
+    """
     fig, ax = figure(figsize=(7, 4.2))
     xs = np.arange(len(x)) if logx else np.asarray(x)
     for name, ys in series.items():

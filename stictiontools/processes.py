@@ -38,8 +38,7 @@ class QuadrupleTankParams:
     A: tuple = (28.0, 32.0, 28.0, 32.0)        #: tank cross-sections A_i [cm^2]
     a: tuple = (0.071, 0.057, 0.071, 0.057)    #: outlet holes a_i [cm^2]
     gamma: tuple = (0.7, 0.6)                  #: flow splitting factors in (0, 1)
-    #: valve gains K_i [cm^3/(s %)]; default: the ``paper`` preset
-    K: tuple = (_pump_gain(0.071 + 0.057),) * 2
+    K: tuple = (_pump_gain(0.071 + 0.057),) * 2   #: valve gains K_i [cm^3/(s %)] (paper preset)
     g: float = _G                              #: gravity [cm/s^2]
     xi_max: tuple = (_XI_MAX, _XI_MAX)         #: maximum levels of tanks 1, 2 [cm]
 
@@ -587,6 +586,11 @@ class QuadrupleTank:
 
 def third_order_plant(dt=1.0):
     """The SISO process of Section 3.3, P(s) = 1/((10s+1)(5s+1)(s+1)), ZOH at `dt`.
+
+    Parameters
+    ----------
+    dt : float, default 1.0
+        Sample time [s].
 
     Returns
     -------

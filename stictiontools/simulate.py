@@ -40,6 +40,17 @@ class OpenLoopResponse(control.TimeResponseData):
     ``outputs`` are the measured y (p, T), ``inputs`` the valve inputs u (m, T),
     ``states`` the plant states z = [chi_{k-1}, xi_k] (m + n, T); ``chi`` (m, T) are
     the valve positions chi_k and ``xi`` (n, T) the process states.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+    y, u, z, chi : ndarray
+        Signals in rows (T, .), stored transposed.
+    m : int
+        Number of valves.
+    labels : dict
+        Signal names (``outputs``, ``inputs``, ``states``).
+    sysname : str, optional
     """
 
     def __init__(self, t, y, u, z, chi, m, labels, sysname=None):
@@ -58,6 +69,19 @@ class ClosedLoopResponse(control.TimeResponseData):
     ``v`` (rows), ``solve_time``, ``target_residual``, ``valve_mismatch``, ``nis``,
     ``nodes``, ``fallbacks``, ``rejected``, ``status_code`` (T,), ``plan`` (T, N, m)
     and ``status`` (the StepStatus objects, a list).
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+    y, u, z : ndarray
+        Signals in rows (T, .), stored transposed.
+    m : int
+        Number of valves.
+    labels : dict
+        Signal names.
+    signals : dict
+        The per-sample StepInfo fields.
+    sysname : str, optional
     """
 
     def __init__(self, t, y, u, z, m, labels, signals, sysname=None):

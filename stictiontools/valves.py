@@ -29,6 +29,15 @@ class ValveParams:
     ``fs``, ``fd``, ``M`` and ``healthy`` have shape (m,); ``limits`` is the travel
     (low, high); ``sticky`` lists the valves with friction. This is what the
     controllers read instead of broadcasting scalars themselves.
+
+    Attributes
+    ----------
+    fs, fd, M : ndarray, shape (m,)
+        He's parameters per valve.
+    healthy : ndarray of bool, shape (m,)
+        fS = fD = 0.
+    limits : tuple
+        Travel (low, high), or None.
     """
 
     fs: np.ndarray

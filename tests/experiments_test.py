@@ -34,6 +34,7 @@ def test_fig14_nominal_se_below_a_tenth(out):
     assert "paper" in text
 
 
+@pytest.mark.slow   # a study: Table 2 at three noise levels (-m slow)
 def test_table2_paper_se_grows_with_noise_robust_se_does_not(out):
     levels = [0.0, 1e-3, 0.1]
     data, _ = table2.run(out, quick=True, levels=levels)
@@ -48,6 +49,7 @@ def test_table2_paper_se_grows_with_noise_robust_se_does_not(out):
     assert data["paper"]["SE"][0] == pytest.approx(0.1009)
 
 
+@pytest.mark.slow   # a study: Figure 15 (-m slow)
 def test_fig15_se_best_at_zero_error_si_more_robust(out):
     data, _ = fig15.run(out, quick=True)
     for kind in ("e_S", "e_D"):
@@ -88,6 +90,7 @@ def test_reproduce_fig9_json(tmp_path):
     assert json.loads(res.stdout)["study"] == "fig9"
 
 
+@pytest.mark.slow   # a study over noise levels (-m slow)
 def test_su_is_flat_in_noise_at_a_fixed_estimator(out):
     """Why our SU is not flat in Table 2: R_kf = R_wn, not the noise. With R_kf held
     at the floor 1e-4, SU's J_CL barely moves from R_wn = 0 to 0.1 (the paper's

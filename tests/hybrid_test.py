@@ -101,7 +101,8 @@ def final_offsets(res):
     return [abs(res.outputs[0, k] - SP[0, k]) for k in ends]
 
 
-@pytest.mark.parametrize("kwargs", [dict(cost="standard", R=np.eye(1), S=np.eye(1)),
+@pytest.mark.parametrize("kwargs", [pytest.param(dict(cost="standard", R=np.eye(1),
+                                                  S=np.eye(1)), marks=pytest.mark.slow),
                                     dict(cost="revised", Qs=np.eye(1),
                                          warm_start="four_move")],
                          ids=["mixed-integer, no warm start", "improved (25), warm start"])
@@ -155,7 +156,7 @@ CHI0 = np.array([39.58, 38.15])
 XI0 = TANK.steady_state(CHI0)
 
 
-@pytest.mark.parametrize("solver", ["clarabel", "daqp"])
+@pytest.mark.parametrize("solver", [pytest.param("clarabel", marks=pytest.mark.slow), "daqp"])
 def test_quadruple_tank_se_tracks_without_oscillation_or_offset(solver):
     """Valve 1 sticky: [12.00, 12.19] -> [13, 13] -> back, 1500 s each (paper tuning),
     with either node solver of the branch and bound."""

@@ -12,7 +12,14 @@ __all__ = ["horch_index", "curve_fit_index", "smooth"]
 
 
 def smooth(x, w):
-    """Centred moving average over `w` samples (same length, edges shortened)."""
+    """Centred moving average over `w` samples (same length, edges shortened).
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+    w : int
+        Window length in samples (1 returns `x`).
+    """
     w = max(int(w), 1)
     if w == 1:
         return np.asarray(x, float)

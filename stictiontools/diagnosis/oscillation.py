@@ -39,6 +39,17 @@ class Oscillation:
 def acf(x, maxlag=None):
     """Autocorrelation of `x` (mean removed) at lags 0..maxlag, by FFT.
 
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+    maxlag : int, optional
+        Largest lag (default N - 1).
+
+    Returns
+    -------
+    ndarray, shape (maxlag + 1,)
+        Normalized to 1 at lag 0 (zeros for a constant signal).
+
     Examples
     --------
     >>> r = acf(np.sin(np.arange(400) * 2 * np.pi / 40), 40)

@@ -214,6 +214,14 @@ def loop_files(paths):
     """The CSV files named by `paths`: files as given, directories as their sorted
     ``*.csv`` files.
 
+    Parameters
+    ----------
+    paths : str, os.PathLike or list of them
+
+    Returns
+    -------
+    list of str
+
     Raises
     ------
     ValueError

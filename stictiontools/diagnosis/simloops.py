@@ -95,6 +95,17 @@ def random_loops(count, seed=0, sticky_fraction=0.5, fs_range=(1.0, 8.0)):
     Time constants 15-80 s, dead times 2-15 s, SNR 8-40, tuning factor 0.6-1.2;
     a sticky loop draws fS uniformly in `fs_range` and fD uniformly in [0, fS].
 
+    Parameters
+    ----------
+    count : int
+        Number of loops.
+    seed : int, default 0
+        Seed of every draw.
+    sticky_fraction : float, default 0.5
+        Probability that a loop's valve is sticky.
+    fs_range : (float, float), default (1, 8)
+        Range of fS of the sticky valves (% of OP).
+
     Returns
     -------
     list of (LoopRecord, fs, fd)

@@ -105,6 +105,10 @@ def _prepare(rec):
 def features(rec):
     """The indices of one record and its Hammerstein fit.
 
+    Parameters
+    ----------
+    rec : LoopRecord
+
     Returns
     -------
     feats : dict

@@ -20,6 +20,10 @@ PAIRS = [(3.0, 1.0), (3.0, 2.0), (6.0, 1.0), (6.0, 2.0), (6.0, 4.0), (9.0, 1.0),
          (9.0, 2.0), (9.0, 4.0)]
 LEVELS = [0.0, 1e-3, 1e-2]
 SEEDS = (0, 1, 2, 3, 4, 5)
+#: set-point intervals of the full map: 0.3 of the studies' (45 samples, 225 s of
+#: plant time each, about three time constants of the tank at 12 cm), so that 312
+#: runs fit in well under an hour on two cores
+FULL_SCALE = 0.3
 #: the quick variant (tests): two frictions, no noise, shortened set-point intervals
 QUICK = dict(pairs=[(3.0, 2.0), (9.0, 2.0)], levels=[0.0], seeds=(0,), scale=0.2)
 
@@ -38,15 +42,13 @@ def jobs(pairs, levels, seeds, scale):
 
 
 def run(out_dir=None, quick=False, progress=False):
-    grid = QUICK if quick else dict(pairs=PAIRS, levels=LEVELS, seeds=SEEDS, scale=1.0)
+    grid = QUICK if quick else dict(pairs=PAIRS, levels=LEVELS, seeds=SEEDS, scale=FULL_SCALE)
     scale = grid["scale"]
     cache = None if out_dir is None else Path(out_dir) / "runs" / "robustness"
     todo = jobs(grid["pairs"], grid["levels"], grid["seeds"], scale)
     runs = sweep(simulate, todo, cache, progress=progress, desc="robustness")
-    if quick:
-        chi_se = Run(simulate("SE", scale=scale)).chi
-    else:
-        chi_se = nominal(out_dir, False, progress)[0]["SE"].chi
+    # J_CL's reference: the nominal SE on the same set-point schedule
+    chi_se = Run(simulate("SE", scale=scale)).chi
     cells = {}
     for key, kw in todo:
         r = Run(runs[key])
@@ -59,23 +61,27 @@ def run(out_dir=None, quick=False, progress=False):
     table = {n: {f"{fs:g}/{fd:g}": {f"{r:g}": med[(n, fs, fd, r)]
                                     for r in grid["levels"]} for fs, fd in grid["pairs"]}
              for n in NAMES}
-    best = {f"{fs:g}/{fd:g}": {f"{r:g}": min(NAMES, key=lambda n: med[(n, fs, fd, r)]["sse"])
-                               for r in grid["levels"]} for fs, fd in grid["pairs"]}
+    def best_by(measure):
+        return {f"{fs:g}/{fd:g}": {f"{r:g}": min(NAMES, key=lambda n: med[(n, fs, fd, r)][measure])
+                                   for r in grid["levels"]} for fs, fd in grid["pairs"]}
+    best, best_jcl = best_by("sse"), best_by("J_CL")
+    share = lambda b: float(np.mean([v == "SE" for row in b.values() for v in row.values()]))
     data = {"study": "robustness", "runs": len(todo), "pairs": grid["pairs"],
             "levels": grid["levels"], "seeds": list(grid["seeds"]), "scale": scale,
-            "median": table, "best_by_sse": best,
-            "se_best_fraction": float(np.mean([b == "SE" for row in best.values()
-                                               for b in row.values()]))}
+            "median": table, "best_by_sse": best, "best_by_jcl": best_jcl,
+            "se_best_fraction": share(best), "se_best_fraction_jcl": share(best_jcl)}
     lines = [f"Robustness map ({len(todo)} runs): median squared error of the levels "
              f"[cm^2] (J_CL [1e7]); controllers' model fS = 6, fD = 2",
-             "  true fS/fD  R_wn   " + "".join(f"{n:>18s}" for n in NAMES) + "   best"]
+             "  true fS/fD  R_wn   " + "".join(f"{n:>18s}" for n in NAMES)
+             + "   best (sse / J_CL)"]
     for fs, fd in grid["pairs"]:
         for r in grid["levels"]:
             row = [med[(n, fs, fd, r)] for n in NAMES]
             lines.append(f"  {fs:4g}/{fd:<4g}  {r:6g} " + "".join(
                 f"{m['sse']:10.1f} ({m['J_CL']:5.2f})" for m in row)
-                + f"   {best[f'{fs:g}/{fd:g}'][f'{r:g}']}")
-    lines.append(f"  SE best (by squared error) in {data['se_best_fraction']:.0%} of cells")
+                + f"   {best[f'{fs:g}/{fd:g}'][f'{r:g}']} / {best_jcl[f'{fs:g}/{fd:g}'][f'{r:g}']}")
+    lines.append(f"  SE best in {data['se_best_fraction']:.0%} of cells by squared error, "
+                 f"in {data['se_best_fraction_jcl']:.0%} by J_CL")
     text = "\n".join(lines)
     if out_dir is not None:
         _plot(grid, med, best, Path(out_dir) / "robustness.png")
@@ -99,17 +105,16 @@ def _plot(grid, med, best, path):
     ylabels = [f"{fs:g}/{fd:g}" for fs, fd in pairs]
     xlabels = [f"{r:g}" for r in levels]
     for ax, n, z in zip(axes, NAMES, sse):
-        im = ax.imshow(np.log10(z), vmin=lo, vmax=hi, cmap="viridis", aspect="auto")
+        ax.imshow(np.log10(z), vmin=lo, vmax=hi, cmap="viridis", aspect="auto")
         for i in range(len(pairs)):
             for j in range(len(levels)):
                 ax.text(j, i, f"{z[i, j]:.0f}", ha="center", va="center", fontsize=7,
                         color="w")
-        ax.set_title(f"{n}: squared error [cm^2]")
+        ax.set_title(f"{n}: squared error [cm^2] (log color)")
         ax.set_xticks(range(len(levels)), xlabels)
         ax.set_yticks(range(len(pairs)), ylabels)
         ax.set_xlabel("R_wn")
         ax.set_ylabel("true fS/fD")
-    fig.colorbar(im, ax=list(axes[:len(NAMES)]), label="log10 squared error")
     ax = axes[-1]
     idx = np.array([[NAMES.index(best[y][x]) for x in xlabels] for y in ylabels])
     from matplotlib.colors import ListedColormap
@@ -118,7 +123,7 @@ def _plot(grid, med, best, path):
     for i in range(len(pairs)):
         for j in range(len(levels)):
             ax.text(j, i, NAMES[idx[i, j]], ha="center", va="center", fontsize=8)
-    ax.set_title("best controller")
+    ax.set_title("best by squared error")
     ax.set_xticks(range(len(levels)), xlabels)
     ax.set_yticks(range(len(pairs)), ylabels)
     ax.set_xlabel("R_wn")

@@ -34,14 +34,37 @@ class SchedulerError(RuntimeError):
 def use_scheduler(address):
     """Send every later :func:`sweep` (and batch diagnosis) to the Dask scheduler at
     `address` (for example ``"tcp://127.0.0.1:8786"``); None goes back to local
-    workers. Returns the previous address."""
+    workers. Returns the previous address.
+
+    Parameters
+    ----------
+    address : str or None
+
+    Returns
+    -------
+    str or None
+        The address used until now.
+    """
     old, _SCHEDULER["address"] = _SCHEDULER["address"], address
     return old
 
 
 def dask_client(address, timeout=None):
     """A ``distributed.Client`` connected to `address`, or :class:`SchedulerError`
-    after `timeout` seconds (default :data:`CONNECT_TIMEOUT`; never a hang)."""
+    after `timeout` seconds (default :data:`CONNECT_TIMEOUT`; never a hang).
+
+    Parameters
+    ----------
+    address : str
+        Scheduler address, for example ``"tcp://127.0.0.1:8786"``.
+    timeout : float, optional
+        Seconds to wait.
+
+    Raises
+    ------
+    SchedulerError
+        Dask missing, or no answer in time.
+    """
     timeout = CONNECT_TIMEOUT if timeout is None else timeout
     try:
         from distributed import Client
@@ -111,6 +134,15 @@ def load_cached(path, key, kwargs):
     A file that cannot be read, is not the JSON this module writes, or was written
     for another key or other arguments is reported (:class:`CacheWarning`) and
     ignored.
+
+    Parameters
+    ----------
+    path : path-like
+        The cache file.
+    key : str
+        The run's key.
+    kwargs : dict
+        The run's arguments, compared with those stored.
     """
     path = Path(path)
     if not path.exists():

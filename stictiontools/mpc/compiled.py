@@ -23,7 +23,12 @@ SOLVERS = ("auto", "osqp", "clarabel", "daqp", "cvxpy")
 
 def is_condensed(solver):
     """True for the solvers that take the problem condensed onto its decision
-    variables (:mod:`.condensed`): ``"daqp"`` and ``"qpsolvers:<name>"``."""
+    variables (:mod:`.condensed`): ``"daqp"`` and ``"qpsolvers:<name>"``.
+
+    Parameters
+    ----------
+    solver : str
+    """
     return solver == "daqp" or str(solver).startswith("qpsolvers:")
 
 
@@ -34,6 +39,21 @@ class QPResult:
     ``status`` is cvxpy's word ("optimal" or "optimal_inaccurate"), ``raw_status`` the
     solver's own; ``fallback`` is empty, or why the documented fallback solver
     (Clarabel on the full data) finished the solve.
+
+    Attributes
+    ----------
+    status : str
+        cvxpy's status word.
+    objective : float
+        Optimal objective.
+    solve_time : float
+        Seconds.
+    iterations : int
+        Solver iterations.
+    raw_status : str
+        The solver's own status.
+    fallback : str
+        Why the fallback solver finished the solve, or "".
     """
 
     status: str

@@ -44,7 +44,7 @@ class StepInfo:
     status: StepStatus            #: what happened (code, message, counters)
     solve_time: float             #: estimator + target + dynamic optimizer [s]
     target_residual: float        #: equilibrium residual of the target used
-    plan: np.ndarray = field(repr=False)
+    plan: np.ndarray = field(repr=False)   #: the optimal plan U (N, m)
     valve_mismatch: float = 0.0   #: SE: |planned chi - valve law on the plan|, max
     nis: float = 0.0              #: normalized innovation squared of the measurement
 
@@ -80,7 +80,18 @@ def check_weights(**weights):
     """Refuse weights whose nonzero entries span more than WEIGHT_SPAN (1e14) or exceed
     WEIGHT_MAX (1e10): beyond that the QP solvers' tolerances do not hold (measured:
     Q x 1e12 made OSQP and Clarabel report infeasibility every sample, a terminal weight
-    x 1e12 made DAQP return plans that missed the set point). Names the weights."""
+    x 1e12 made DAQP return plans that missed the set point). Names the weights.
+
+    Parameters
+    ----------
+    **weights : array_like
+        Weight matrices by name (Q, R, S, ...), None for an absent one.
+
+    Raises
+    ------
+    ValueError
+        Naming the weight and the bound it breaks.
+    """
     vals = {k: np.abs(np.asarray(w, float)) for k, w in weights.items() if w is not None}
     nz = {k: v[v > 0] for k, v in vals.items() if np.any(v > 0)}
     if not nz:

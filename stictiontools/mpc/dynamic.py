@@ -20,7 +20,16 @@ __all__ = ["DynamicOptimizer", "AffineDynamics", "AffineSteps", "PlanResult", "s
 
 def shifted(plan):
     """The previous plan moved one sample on, its last move held: the warm start and
-    linearization point of the next sample (and the fallback when a solve fails)."""
+    linearization point of the next sample (and the fallback when a solve fails).
+
+    Parameters
+    ----------
+    plan : ndarray, shape (N, m)
+
+    Returns
+    -------
+    ndarray, shape (N, m)
+    """
     return np.vstack([plan[1:], plan[-1:]])
 
 
@@ -33,6 +42,16 @@ class PlanResult:
     that returned its best incumbent), ``objective``, ``solve_time`` [s], ``nodes``
     (QPs solved), ``fallbacks`` (solves finished by the fallback solver, with the
     last reason in ``fallback``), ``modes`` (N_b, m_sticky) for a hybrid plan.
+
+    Attributes
+    ----------
+    X, U : ndarray
+        Planned states (N+1, n) and inputs (N, m).
+    status : str
+    objective, solve_time : float
+    nodes, fallbacks : int
+    fallback : str
+    modes : ndarray or None
     """
 
     X: np.ndarray
@@ -116,6 +135,14 @@ class AffineDynamics:
 
     Time-invariant for the linear model (its constant A, B; c = B d + offset) or,
     with ``ltv``, re-linearized along the previous plan each sample.
+
+    Parameters
+    ----------
+    model : PredictionModel
+    N : int
+        Horizon.
+    ltv : bool
+        Re-linearize along the previous plan each sample.
     """
 
     keep = ()

@@ -27,7 +27,13 @@ __all__ = ["StictionEmbeddingMPC", "PureWarmStartMPC", "EmbeddingState"]
 
 @dataclass
 class EmbeddingState(ControllerState):
-    """:class:`~.controllers.ControllerState` plus what the SE-MPC carries."""
+    """:class:`~.controllers.ControllerState` plus what the SE-MPC carries.
+
+    Attributes
+    ----------
+    est, v_prev, plan, target, last, k : object
+        As :class:`~.controllers.ControllerState`.
+    """
 
     warm_target: np.ndarray = None    #: valve targets of the last warm start
     mismatch: float = 0.0             #: last plan against the valve law, max |dchi|

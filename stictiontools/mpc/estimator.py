@@ -18,7 +18,17 @@ __all__ = ["EKF", "ValveEKF", "EstimatorState", "Correction"]
 @dataclass
 class EstimatorState:
     """What the estimator carries from sample to sample: x, d, P and how many
-    measurements in a row it rejected."""
+    measurements in a row it rejected.
+
+    Attributes
+    ----------
+    x, d : ndarray
+        State and disturbance estimates.
+    P : ndarray
+        Covariance of [x; d].
+    rejected : int
+        Measurements rejected in a row.
+    """
 
     x: np.ndarray
     d: np.ndarray
@@ -38,6 +48,12 @@ class Correction:
     ``used``: indices of the outputs that corrected the estimate (empty when the
     sample was rejected); ``nis``: normalized innovation squared on them;
     ``reason``: why outputs were left out ("" when all were used).
+
+    Attributes
+    ----------
+    used : ndarray of int
+    nis : float
+    reason : str
     """
 
     used: tuple

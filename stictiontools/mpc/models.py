@@ -18,6 +18,16 @@ def check_detectability(A, Bd, C):
 
     Without full rank the disturbance cannot be told from the state and offset-free
     tracking is lost (Pannocchia and Rawlings 2003).
+
+    Parameters
+    ----------
+    A, Bd, C : ndarray
+        State matrix, disturbance input matrix and output matrix.
+
+    Raises
+    ------
+    ValueError
+        The rank and what it must be.
     """
     n, nd = Bd.shape
     M = np.block([[A - np.eye(n), Bd], [C, np.zeros((C.shape[0], nd))]])
@@ -41,7 +51,12 @@ class _Model:
 
 
 class UnawareModel(_Model):
-    """Model (10): xi+ = f(xi, u + d), y = h(xi); the valves are ignored (chi = u)."""
+    """Model (10): xi+ = f(xi, u + d), y = h(xi); the valves are ignored (chi = u).
+
+    Parameters
+    ----------
+    process : DiscreteProcess
+    """
 
     def __init__(self, process):
         self.process = process

@@ -21,7 +21,15 @@ __all__ = ["TargetOptimizer", "TargetResult", "ValveRestModel", "rest_target"]
 @dataclass(frozen=True)
 class TargetResult:
     """An equilibrium target: state ``x``, input ``u``, its equilibrium ``residual``
-    (inf-norm of f(x, u, d) - x), the re-linearizations it took, the QP's status."""
+    (inf-norm of f(x, u, d) - x), the re-linearizations it took, the QP's status.
+
+    Attributes
+    ----------
+    x, u : ndarray
+    residual : float
+    iterations : int
+    status : str
+    """
 
     x: np.ndarray
     u: np.ndarray

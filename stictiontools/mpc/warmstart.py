@@ -77,6 +77,15 @@ def optimal_four_moves(chi_prev, chi_ss, fs, fd, M, eps=1e-3):
     optimum is found by enumerating which of the three moves slip and in which
     direction: each case is a least-squares problem with bounds, solved exactly.
 
+    Parameters
+    ----------
+    chi_prev, chi_ss : float
+        Valve position now and at the target.
+    fs, fd, M : float
+        The valve's law (5).
+    eps : float, default 1e-3
+        Margin added to the slip band.
+
     Returns
     -------
     u : ndarray (4,)
@@ -109,7 +118,19 @@ def optimal_four_moves(chi_prev, chi_ss, fs, fd, M, eps=1e-3):
 
 
 def plan_modes(law, chi_prev, U):
-    """Modes of (5) that the valve law takes on the input plan U (T, m) from chi_prev."""
+    """Modes of (5) that the valve law takes on the input plan U (T, m) from chi_prev.
+
+    Parameters
+    ----------
+    law : HeStiction
+    chi_prev : array_like, shape (m,)
+    U : ndarray, shape (T, m)
+
+    Returns
+    -------
+    ndarray of int, shape (T, m)
+        SLIP_UP (+1), SLIP_DOWN (-1) or STICK (0) per step and valve.
+    """
     modes = np.empty(U.shape, int)
     chi = np.asarray(chi_prev, float)
     for i, u in enumerate(U):
