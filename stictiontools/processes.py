@@ -91,6 +91,13 @@ class DiscreteProcess:
         """(df/dxi, df/dchi) at (xi, chi)."""
         raise NotImplementedError
 
+    def jacobians_batch(self, XI, CHI):
+        """:meth:`jacobians` at K points: XI (K, n), CHI (K, m) -> A (K, n, n),
+        B (K, n, m), point by point (a subclass may vectorize it, with equal results)."""
+        A, B = zip(*(self.jacobians(x, c) for x, c in
+                     zip(np.asarray(XI, float), np.asarray(CHI, float))))
+        return np.array(A), np.array(B)
+
     def to_iosys(self, name="process"):
         """This process as a discrete python-control system with named signals."""
         return control.nlsys(
@@ -178,13 +185,12 @@ class RK4Process(DiscreteProcess):
         return self.jacobians_generic(xi, chi)
 
     def jacobians_batch(self, XI, CHI):
-        """:meth:`jacobians` at K points at once: XI (K, n), CHI (K, m) -> A (K, n, n),
-        B (K, n, m). The same arithmetic, element by element, as the one-point call
-        (vectorized over the points, not reordered), so the results are equal."""
-        XI, CHI = np.asarray(XI, float), np.asarray(CHI, float)
+        """:meth:`jacobians` at K points at once, vectorized when the process has a
+        batched sensitivity (the same arithmetic, element by element, as the
+        one-point call, not reordered: the results are equal)."""
         if self._batch_jac is None:
-            A, B = zip(*(self.jacobians(x, c) for x, c in zip(XI, CHI)))
-            return np.array(A), np.array(B)
+            return super().jacobians_batch(XI, CHI)
+        XI, CHI = np.asarray(XI, float), np.asarray(CHI, float)
         x, A, B = self._batch_jac(XI, CHI, self.dt / self.nsub, self.nsub)
         if self.lower is not None:
             held = x <= self.lower

@@ -8,15 +8,14 @@ import control
 import numpy as np
 import pytest
 
-from stictiontools import (HeStiction, QuadrupleTank, closed_loop, hammerstein,
+from stictiontools import (HeStiction, closed_loop, hammerstein,
                            linearize, operating_point, simulate_open_loop, valve)
+from stictiontools.experiments import common
 from stictiontools.mpc import (StictionEmbeddingMPC, StictionInversionMPC,
                                StictionUnawareMPC)
 
-TANK = QuadrupleTank()
-PROC = TANK.discretize(5.0)
-CHI0 = np.array([39.58, 38.15])
-XI0 = TANK.steady_state(CHI0)
+PROC, XI0 = common.tank()          # the studies' tank at the operating point of (28)
+CHI0 = common.CHI0
 SU = dict(N=10, Q=np.diag([1, 1, 1e-6, 1e-6]), S=np.diag([10.0, 100.0]),
           R=np.diag([1e3, 1e3]), QN=100 * np.eye(4))
 SE = dict(N=10, Nb=3, Q=np.diag([1e3, 1e3, 1, 1, 1e-6, 1e-6]), Qs=np.diag([10.0, 100.0]),

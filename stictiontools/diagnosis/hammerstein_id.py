@@ -156,17 +156,6 @@ def _integrated_noise_filter(op, pv, poles, delays, noise_c=None):
     return lambda v: lfilter([1.0, -1.0], [1.0, -c], v - v[..., :1], axis=-1)[..., 50:]
 
 
-def _ar_noise_filter(residual, order):
-    """L = (1 - q^-1) D(q): D monic, the AR(order) whitening filter of the first
-    pass's residual in differences."""
-    r = np.diff(residual)
-    r = r - r.mean()
-    X = np.column_stack([r[order - i - 1:len(r) - i - 1] for i in range(order)])
-    coef = np.linalg.lstsq(X, r[order:], rcond=None)[0]
-    num = np.convolve([1.0, -1.0], np.r_[1.0, -coef])
-    return lambda v: lfilter(num, [1.0], v - v[..., :1], axis=-1)[..., 50:]
-
-
 def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd):
     """Three-stage grid search of He's law and the linear block under prefilter pre."""
     yf = pre(pv)
@@ -205,12 +194,8 @@ def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd):
                          near(delays, best2[5], 2))
     top = min((best, best2, best3), key=lambda b: b[0])
     _, fs, fd, o, pole, d, gain = top
-    # residuals of the best model: prefiltered (noise level) and raw (noise model)
+    # prefiltered residual of the best model: its noise level and correlation
     x = he_positions(op, [fs], [fd])[0]
-    sim = x - x[0]
-    for _ in range(o + 1):
-        sim = lfilter([1 - pole], [1, -pole], sim)
-    sim = np.r_[np.zeros(d), sim[:len(sim) - d]] * gain
     dmax = delays[-1]
     z = pre(x[None])[0]
     for _ in range(o + 1):
@@ -219,12 +204,11 @@ def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd):
     zs, ys = zs - zs.mean(), ys - ys.mean()
     return {"best": top, "j_lin": j_lin, "per": np.r_[per, per2, per3],
             "fs": np.r_[FS, F1, F3[keep]], "fd": np.r_[FD, F2, F4[keep]],
-            "residual": ys - gain * zs, "ys": ys, "raw_residual": pv - sim}
+            "residual": ys - gain * zs, "ys": ys}
 
 
 def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
-                    fs_max=None, n_fs=16, n_fd=6, prefilter="difference", noise_c=None,
-                    noise_passes=1, noise_order=4):
+                    fs_max=None, n_fs=16, n_fd=6, prefilter="difference", noise_c=None):
     """Identify He's law and a linear model from OP to PV.
 
     Parameters
@@ -241,6 +225,13 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
         Largest static friction tried (default the 2-98 % range of OP).
     n_fs, n_fd : int
         Coarse grid sizes; fD is tried at fractions 0..1 of fS.
+    prefilter : {"difference", "highpass"}, default "difference"
+        Noise model: integrated noise, L = (1 - q^-1) / (1 - c q^-1) applied to PV
+        and to the simulated output (prediction error); or white noise after a
+        moving-average high-pass of `window` samples.
+    noise_c : float, optional
+        The c of the integrated-noise model (default: the best of a grid for the
+        linear model).
 
     Returns
     -------
@@ -266,15 +257,13 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     fs_max = float(span if fs_max is None else fs_max)
     if prefilter == "highpass":
         w = int(window or max(N // 8, 21)) | 1
-        passes = [lambda v: _highpass(v, w)]
+        pre = lambda v: _highpass(v, w)
+    elif prefilter == "difference":
+        pre = _integrated_noise_filter(op, pv, poles, delays, noise_c)
     else:
-        passes = [_integrated_noise_filter(op, pv, poles, delays, noise_c)]
-    for k in range(noise_passes if prefilter != "highpass" else 1):
-        result = _identify(op, pv, passes[-1], poles, delays, fs_max, n_fs, n_fd)
-        if k + 1 < noise_passes:
-            # PEM with an AR noise model: whiten the residual of this pass (with the
-            # wrong noise model the valve position, a function of past PV, predicts it)
-            passes.append(_ar_noise_filter(result["raw_residual"], noise_order))
+        raise ValueError(f"prefilter must be 'difference' or 'highpass' "
+                         f"(got {prefilter!r})")
+    result = _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd)
     j_best, fs, fd, o, pole, d, gain = result["best"]
     j_lin, allfs, allfd, per_point = (result[k] for k in ("j_lin", "fs", "fd", "per"))
     res, ys = result["residual"], result["ys"]

@@ -168,10 +168,9 @@ class HybridValveDynamics:
         chi, W = x[:m], np.empty((self.N, m))
         for i in range(self.N):
             chi = W[i] = law.step(chi, U[i])
-        batch = getattr(proc, "jacobians_batch", None)
         self.steps.along(lambda xi, c: proc.f(xi, c + d),
                          lambda xi, c: proc.jacobians(xi, c + d), x[m:], W,
-                         batch=None if batch is None else lambda X, C: batch(X, C + d))
+                         batch=lambda X, C: proc.jacobians_batch(X, C + d))
 
     def modes(self):
         """Planned modes (Nb, m_sticky): +1 slip up, -1 slip down, 0 stick."""

@@ -33,6 +33,8 @@ class Process(Protocol):
 
     def jacobians(self, xi, chi): ...
 
+    def jacobians_batch(self, XI, CHI): ...
+
 
 @runtime_checkable
 class PredictionModel(Protocol):
