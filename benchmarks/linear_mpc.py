@@ -33,11 +33,11 @@ def closed_loop_times(solver, samples=160):
     chi0 = common.CHI0
     plant = common.plant()
     opts = dict(solver=cp.CLARABEL) if solver == "cvxpy" else None
-    mpc = StictionInversionMPC(proc, chi0, HeStiction([6.0, 0.0], [2.0, 0.0]), N=N,
+    mpc = StictionInversionMPC(proc, HeStiction([6.0, 0.0], [2.0, 0.0]), chi_op=chi0, N=N,
                                x0=xi0, u0=chi0, solver=solver, solver_opts=opts, **TUNING)
     third = samples // 3
     sp = np.vstack([np.tile([12.0, 12.19], (third, 1)), np.tile([13.0, 13.0], (third, 1)),
-                    np.tile([12.0, 12.19], (samples - 2 * third, 1))])
+                    np.tile([12.0, 12.19], (samples - 2 * third, 1))]).T
     res = closed_loop(plant, mpc, sp, np.r_[chi0, xi0])
     t = res.solve_time[1:]
     return float(np.median(t)), float(np.percentile(t, 95))
@@ -65,13 +65,13 @@ def same_problem():
     t_pc = time.perf_counter() - t0
     lin = type("Lin", (), dict(linear=True, A=model.A, B=model.B, C=model.C, n=4, m=2,
                                p=2, offset=np.zeros(4)))()
-    dyn = DynamicOptimizer(lin, N, Q, R, QN=QN + Q, u_min=lb, u_max=ub)
+    dyn = DynamicOptimizer(lin, N, Q, R=R, QN=QN + Q, u_min=lb, u_max=ub)
     dyn.dynamics.update(x0, np.zeros(2), None)
     dyn.solve(x0, np.zeros(2), x_ss, u_ss)                    # first solve: setup
     times = []
     for _ in range(20):
         t0 = time.perf_counter()
-        _, U, res = dyn.solve(x0, np.zeros(2), x_ss, u_ss)
+        U = dyn.solve(x0, np.zeros(2), x_ss, u_ss).U
         times.append(time.perf_counter() - t0)
     ours = float(np.median(times))
     # python-control's objective of its own plan, for the optimum comparison

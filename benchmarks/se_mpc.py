@@ -7,18 +7,28 @@ and with `--valves 2` valve 2 too (fS = 3, fD = 1); nominal and R_wn = 1e-3.
 
     python benchmarks/se_mpc.py [--json] [--samples 100]      # the default cases, < 3 min
     python benchmarks/se_mpc.py --scale                       # time against valves, Nb, N
-    python benchmarks/se_mpc.py --load 2                      # with 2 busy processes
+    python benchmarks/se_mpc.py --load 2                      # with 2 busy processes,
+                                                              # against one BLAS thread
     python benchmarks/se_mpc.py --solvers default clarabel scip
 
 The first case of the default run (one sticky valve, nominal) is the baseline of the
 printed ratios; `--json` prints one object on the last line.
 
-Where a sample's time goes (cProfile, one sticky valve, nominal, Nb = 5; shares of a
-sample): branch and bound about half (some 5 node QPs, each mostly DAQP's own
-iterations on ~60 variables and ~150 rows), the steady-state target about a sixth (two
-QPs), re-condensing the node QP after the re-linearization (Hessian and elimination,
-once a sample) about a seventh, cvxpy Parameter assignment most of the rest; the
-re-linearization itself, vectorized over the horizon, is now a few percent.
+Where a sample's time goes (one sticky valve, nominal, Nb = 5, idle machine, one BLAS
+thread; means of 220 samples, wall clock per part): 12.7 ms in all, of which the branch
+and bound 7.6 ms (eliminating the states after the re-linearization 1.7 ms, the
+condensed Hessian 0.8 ms, two or three node QPs the rest), the re-linearization along
+the shifted plan 1.4 ms, the two steady-state targets (free and pinned, about two
+re-linearizations each) 2.3 ms, the estimator and bookkeeping about 1 ms.
+
+What made it fast (each tested to give the nominal closed loop it replaced, to 1e-9,
+tests/speed_test.py): the DAQP workspace and working set kept from sample to sample
+(update of H and C, not a new setup: a two-valve sample went from 30 to 12 ms median);
+the bound of the non-slip cost solved only in long searches (a QP and a Hessian less in
+most samples); each leaf QP solved once a sample (the seed's modes are often the
+root's); the objective's block of P and the gathers of A's blocks computed once;
+Parameters of the per-sample data set without cvxpy's attribute check; the valve law
+run on plain floats along a plan.
 """
 import argparse
 import json
@@ -101,14 +111,23 @@ def main():
             for g in grid:
                 r = case(samples=args.samples, solver=solver, **g)
                 r["ratio_to_first"] = r["total_s"] / rows[0]["total_s"] if rows else 1.0
+                if args.load:
+                    # the same run with every BLAS pool of the process at one thread
+                    from threadpoolctl import threadpool_limits
+                    with threadpool_limits(limits=1, user_api="blas"):
+                        one = case(samples=args.samples, solver=solver, **g)
+                    r["one_thread_median_s"] = one["median_s"]
+                    r["ratio_to_one_thread"] = r["median_s"] / one["median_s"]
                 rows.append(r)
                 if not args.json:
+                    extra = (f"  x{r['ratio_to_one_thread']:.2f} of one BLAS thread"
+                             if args.load else "")
                     print(f"{solver:8s} valves={r['valves']} R_wn={r['noise']:g} Nb={r['Nb']:2d} "
                           f"N={r['N']:3d}  median {1e3 * r['median_s']:6.1f} ms  "
                           f"p95 {1e3 * r['p95_s']:6.1f} ms  max {1e3 * r['max_s']:7.1f} ms  "
                           f"nodes {r['nodes_median']:4.0f}/{r['nodes_max']:3d}  "
                           f"time limit {r['time_limit_hits']}  ratio {r['ratio_to_first']:.2f}  "
-                          f"{r['statuses']}", flush=True)
+                          f"{r['statuses']}{extra}", flush=True)
     finally:
         stop.set()
         for p in busy:

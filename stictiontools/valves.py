@@ -131,6 +131,13 @@ class _ValveLaw:
         """
         u = self._check_sequence(u)
         x = self._initial("x0", x0, u)
+        if getattr(self, "_rows", None) is not None and len(u):
+            # a small bank: the float path of step, without an array per sample
+            chi, out = x.ravel().tolist(), []
+            for uk in u.reshape(len(u), -1).tolist():
+                chi = self.step_list(chi, uk)
+                out.append(chi)
+            return np.array(out).reshape(u.shape)
         out = np.empty_like(u)
         for k in range(u.shape[0]):
             x = out[k] = self.step(x, u[k])

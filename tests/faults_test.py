@@ -151,3 +151,16 @@ def test_partly_failed_transmitter_corrects_with_the_other_output():
     info = ctrl.last
     assert info.status.code == Status.REJECTED and "y[0]" in info.status.message
     assert info.x_hat[1] != pytest.approx(XI0[1])        # y[1] was used
+
+
+def test_a_sample_with_a_fallback_and_the_time_limit_records_both():
+    """Neither event hides the other in the status (a slow node finished by Clarabel
+    in a search that also ran out of time)."""
+    from stictiontools.mpc.controllers import OffsetFreeMPC
+    from stictiontools.mpc.dynamic import PlanResult
+    from stictiontools.mpc.status import StepStatus
+    plan = PlanResult(None, None, "time_limit", 0.0, 4.0, nodes=900, fallbacks=1,
+                      fallback="DAQP cycling: finished by Clarabel")
+    st = OffsetFreeMPC._plan_status(None, StepStatus(), plan)
+    assert st.code == Status.FALLBACK and st.nodes == 900 and st.fallbacks == 1
+    assert "time limit" in st.message and "Clarabel" in st.message

@@ -73,6 +73,31 @@ def test_miqp_equals_best_fixed_mode_qp(N, chi0, chi_target):
         np.testing.assert_allclose(chi, plan.X[1:, 0], atol=1e-6)
 
 
+def test_branch_and_bound_is_exact_under_the_revised_cost():
+    """The revised cost (25) leaves u out of the Hessian (singular): there DAQP called
+    feasible nodes infeasible and the search pruned the optimum (this sample: 1.19e7
+    found against 2.16e6). Clarabel now decides each such verdict: the controller's
+    plan costs the best of the 3^5 fixed-mode QPs of its own problem."""
+    z0 = np.r_[50.0, xi_ss(50.0)]
+    se = StictionEmbeddingMPC(P, HeStiction(5.0, 2.0), N=10, Nb=5,
+                              Q=np.diag([1.0, 1.0, 1e-6, 1e-6]), Qs=np.eye(1), x0=z0,
+                              u0=[50.0])
+    found = {}
+    search = se.bnb.solve
+    se.bnb.solve = lambda *a, **k: found.setdefault("plan", search(*a, **k))
+    se.step(P.h(z0[1:]), [60.0])
+    d, best = se._dyn, np.inf
+    for modes in itertools.product((0, 1, -1), repeat=se.Nb):
+        m = np.array(modes)[:, None]
+        d.lo_up.value = d.hi_up.value = (m == 1).astype(float)
+        d.lo_dn.value = d.hi_dn.value = (m == -1).astype(float)
+        se.dynamic.problem.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
+        if se.dynamic.problem.status == "optimal":
+            best = min(best, se.dynamic.problem.value)
+    assert found["plan"].status == "optimal"
+    assert found["plan"].objective == pytest.approx(best, rel=1e-6)
+
+
 def test_healthy_valves_get_no_binaries():
     model = EmbeddingModel(HeStiction([6.0, 0.0], [2.0, 0.0]),
                            QuadrupleTank().discretize(5.0))

@@ -74,11 +74,17 @@ def test_bias_boost_lets_the_disturbance_follow_a_model_error():
     assert mismatch_offset(ctrl)[0] > 0.05
 
 
-def test_margins_keep_noisy_plans_off_the_band_edge():
-    """Mechanism 2, margins: R_wn = 1e-3; with margins of 1e-3 only, an estimate a few
-    hundredths off turns planned sticks into slips and back (the valve hunts)."""
-    robust = slips_per_100(run(se(R_wn=1e-3), R_wn=1e-3))
-    edge = slips_per_100(run(se(R_wn=1e-3, stick_margin=1e-3, slip_margin=1e-3), R_wn=1e-3))
+def test_margins_make_planned_slips_happen_on_a_stickier_valve():
+    """Mechanism 2, margins: the real fS is 6.5, the model's 6 (adaptation off, so the
+    margins act alone). With margins of 1e-3 only, plans slip at |e| = 6.001, which
+    the valve ignores: the loop pushes again and again (measured: 66 moves in 100
+    samples, squared error 305 against 38)."""
+    sched = [(sp, n if i == 0 else n * 0.4) for i, (sp, n) in enumerate(common.SETPOINTS)]
+    sp = common.setpoint_schedule(sched)
+    sticky = common.plant(6.5, 2.0)
+    robust = slips_per_100(closed_loop(sticky, se(adapt=False), sp, Z0))
+    edge = slips_per_100(closed_loop(sticky, se(adapt=False, stick_margin=1e-3,
+                                                 slip_margin=1e-3), sp, Z0))
     assert robust < 8.0 and edge > 3 * robust, (robust, edge)
 
 

@@ -87,6 +87,66 @@ def test_hessian_over_the_objective_variables_equals_the_full_one(rng):
     d = np.zeros(nx)
     d[rng.choice(nx, 20, replace=False)] = rng.uniform(1, 5, 20)
     P = sp.triu(sp.diags(d)).tocsc()
-    cq._hessian(P)
+    cq._objective(P)
+    cq._hessian()
     full = cq._T.T @ (np.diag(d) @ cq._T)
     np.testing.assert_allclose(cq._H, full, rtol=1e-12, atol=1e-12)
+
+
+def test_lazy_rest_bound_gives_the_same_closed_loop(monkeypatch):
+    lazy = se_loop()
+    from stictiontools.mpc.hybrid import ModeBranchAndBound
+    monkeypatch.setattr(ModeBranchAndBound, "REST_AFTER", 0)    # the bound at once
+    same(lazy, se_loop())
+
+
+def test_working_set_kept_across_samples_gives_the_same_closed_loop(monkeypatch):
+    kept = se_loop()
+    orig = CondensedQP.solve
+
+    def cold(self, *args):
+        if self._A is not None and not np.array_equal(args[1].data, self._A):
+            self.model = None               # a new sample's matrices: a fresh workspace
+        return orig(self, *args)
+    monkeypatch.setattr(CondensedQP, "solve", cold)
+    same(kept, se_loop())
+
+
+def test_one_solve_per_leaf_gives_the_same_closed_loop(monkeypatch):
+    cached = se_loop()
+    from stictiontools.mpc.hybrid import ModeBranchAndBound
+    orig = ModeBranchAndBound._relax
+
+    def fresh(self, fixed, extra=None):
+        self._leaves = {}                  # every leaf solved again, as before
+        return orig(self, fixed, extra)
+    monkeypatch.setattr(ModeBranchAndBound, "_relax", fresh)
+    same(cached, se_loop())
+
+
+def test_gathered_blocks_equal_the_sliced_ones(rng):
+    import scipy.sparse as sp
+    nx, nfree, nin = 40, 10, 25
+    keep = np.zeros(nx, bool)
+    keep[rng.choice(nx, nfree, replace=False)] = True
+    Aeq = sp.random(nx - nfree, nx, density=0.15, random_state=3, format="csr")
+    Aeq = Aeq + sp.csr_matrix((np.ones(nx - nfree), (np.arange(nx - nfree),
+                                                     np.flatnonzero(~keep))), Aeq.shape)
+    A = sp.vstack([Aeq, sp.random(nin, nx, density=0.2, random_state=4)]).tocsc()
+    cq = CondensedQP(nx - nfree, nx, keep, A)
+    cq._split(A)
+    A.data = rng.standard_normal(A.nnz)          # a later sample: same pattern
+    eq = A[:cq.ne].tocsc()
+    for got, ref in ((cq._block(0, A), eq[:, cq.dep]), (cq._block(1, A), eq[:, cq.free]),
+                     (cq._block(2, A), A[cq.ne:])):
+        assert np.array_equal(got.toarray(), ref.toarray())
+
+
+def test_valve_path_equals_the_step_by_step_loop(rng):
+    law = HeStiction([6.0, 0.0, 3.0], [2.0, 0.0, 3.0], 1.99)
+    U = np.cumsum(rng.normal(0, 3, (300, 3)), axis=0) + 50.0
+    chi, ref = np.array([40.0, 50.0, 60.0]), []
+    for u in U:
+        chi = law._clip(law._unclipped(chi, u))
+        ref.append(chi)
+    assert np.array_equal(law.simulate(U, [40.0, 50.0, 60.0]), np.array(ref))

@@ -39,7 +39,12 @@ def box(expr, lo, hi):
 
 
 def assign(param, value):
-    """Set a Parameter's value without cvxpy's attribute check: for the per-step model
-    Parameters set each sample (150 for the tank at N = 50), whose values come from
-    our own model code with the Parameter's shape; the check cost 8 ms a sample."""
-    param.save_value(np.asarray(value, float).reshape(param.shape))
+    """Set a Parameter's value without cvxpy's attribute check, for the Parameters set
+    each sample (the per-step model, 150 for the tank at N = 50; the set point; the
+    target's linearization), whose values come from our own code and whose Parameters
+    have no sign or structure attribute: cvxpy's check costs ~50 us a value."""
+    v = np.asarray(value, float)
+    if v.size != param.size:
+        raise ValueError(f"{param.name()} needs {param.size} values of shape {param.shape} "
+                         f"(got shape {v.shape})")
+    param.save_value(v.reshape(param.shape))

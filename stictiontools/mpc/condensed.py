@@ -21,6 +21,10 @@ _FLAGS = {2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
           -7: "time limit"}
 
 
+#: DAQP settings (its own defaults but the iteration limit)
+_DAQP = {"iter_limit": 1000}
+
+
 class CondensedQP:
     """Eliminate the dependent variables of a compiled QP and solve the rest densely.
 
@@ -61,25 +65,49 @@ class CondensedQP:
             raise ValueError(f"condensing needs as many eliminated variables as equality "
                              f"rows: {len(self.dep)} variables for {n_eq} rows (pass "
                              f"the decision variables as keep)")
-        self.settings = ({"iter_limit": 1000} if backend == "daqp" else {}) | dict(settings or {})
+        self.settings = (dict(_DAQP) if backend == "daqp" else {}) | dict(settings or {})
         self._A = self._P = self._vec = None    # data of the current condensation
+        self._new_mats, self._shape = True, None   # H, C not yet given to DAQP
+        self._blocks = None                        # gathers of A's blocks (_split)
+        self._absA = None                          # (A, |A|) of the last check
         self._Ain = self._Aobj = self._Pobj = None
         self.model = None
 
+    def _split(self, A):
+        """Where each block of A (equality rows on the eliminated and on the free
+        columns, inequality rows) takes its entries from A.data: A's pattern is fixed,
+        so each sample's blocks are gathers, not sparse slicing."""
+        ne = self.ne
+        pos = A.copy()
+        pos.data = np.arange(1, A.nnz + 1, dtype=float)      # no entry is 0
+        eq = pos[:ne].tocsc()
+        blocks = [eq[:, self.dep].tocsc(), eq[:, self.free].tocoo(), pos[ne:].tocsr()]
+        self._blocks = [(b, b.data.astype(int) - 1) for b in blocks]
+        self._pattern_of = (A.indptr.copy(), A.indices.copy())
+
+    def _block(self, k, A):
+        b, take = self._blocks[k]
+        out = b.copy()
+        out.data = A.data[take]
+        return out
+
     def _eliminate(self, A):
         """T, t0's factor and the condensed constraint rows: depend on A only."""
-        ne, free, dep = self.ne, self.free, self.dep
-        Aeq, Ain = A[:ne].tocsc(), A[ne:].tocsr()
+        ne, free = self.ne, self.free
+        if self._blocks is None or not (np.array_equal(A.indptr, self._pattern_of[0])
+                                        and np.array_equal(A.indices, self._pattern_of[1])):
+            self._split(A)
+        Ain = self._block(2, A)
         T = np.zeros((self.nx, len(free)))
         T[free, np.arange(len(free))] = 1.0
         self._lu = None
         if ne:
             try:
-                self._lu = spla.splu(Aeq[:, dep].tocsc())
+                self._lu = spla.splu(self._block(0, A))
             except RuntimeError as exc:           # singular: the states are not fixed
                 raise SolverError(f"condensing: the equality rows do not fix the "
                                   f"eliminated variables ({exc})") from exc
-            T[dep] = -self._lu.solve(Aeq[:, free].toarray())
+            T[self.dep] = -self._lu.solve(self._block(1, A).toarray())
         self._T = T
         if self._Ain is None or not np.array_equal(Ain.data, self._Ain.data):
             self._group_rows(Ain)
@@ -120,13 +148,17 @@ class CondensedQP:
         np.minimum.at(U, self._group[~pos], -lo[~pos])
         return L, U
 
-    def _hessian(self, P):
-        """H = T' P T over the variables the objective touches only (a third of them
-        for the tank's SE-MPC: the dense product is the cost of a sample)."""
+    def _objective(self, P):
+        """The full symmetric P and its block on the variables the objective touches
+        (half of them for the tank's SE-MPC); P changes far less often than T."""
         self._Pf = Pf = (P + P.T - sp.diags(P.diagonal())).tocsr()
-        rows = np.unique(Pf.indices)
-        Ts = self._T[rows]
-        H = Ts.T @ (Pf[rows][:, rows] @ Ts)
+        self._rows = np.unique(Pf.indices)
+        self._Pr = Pf[self._rows][:, self._rows]
+
+    def _hessian(self):
+        """H = T' P T over the variables the objective touches only."""
+        Ts = self._T[self._rows]
+        H = Ts.T @ (self._Pr @ Ts)
         self._H = H = 0.5 * (H + H.T)
         self._scale(H)
 
@@ -165,7 +197,8 @@ class CondensedQP:
         Raises
         ------
         SolverError
-            Infeasible; :class:`~.errors.Unfinished` when DAQP stops without an
+            Infeasible bounds; :class:`~.errors.Unfinished` when DAQP reports the
+            QP infeasible (for Clarabel to decide) or stops without an
             answer (iteration limit, cycling), for the caller's fallback.
         """
         new_A = self._A is None or not (A is self._Aobj or np.array_equal(A.data, self._A))
@@ -173,11 +206,15 @@ class CondensedQP:
         if new_A:
             self._eliminate(A)
             self._A = A.data.copy()
-        new_P = new_A or not (P is self._Pobj or np.array_equal(P.data, self._P))
+        new_P = self._P is None or not (P is self._Pobj or np.array_equal(P.data, self._P))
         self._Pobj = P
         if new_P:
-            self._hessian(P)
-            self._P, self.model = P.data.copy(), None
+            self._objective(P)
+            self._P = P.data.copy()
+        if new_P or new_A:
+            self._hessian()
+            self._new_mats = True
+        new_P = new_P or new_A             # the vectors' factors changed as well
         vec = (q, d, b[:self.ne])
         new_f = new_P or not (np.array_equal(q, self._vec[0]) and d == self._vec[1]
                               and np.array_equal(vec[2], self._vec[2]))
@@ -196,11 +233,16 @@ class CondensedQP:
         if self.backend != "daqp":
             return self._solve_qpsolvers(L, U)
         fs = self._D * self._f
-        warm = self.model is not None
+        warm = self.model is not None and (not self._new_mats
+                                           or self._Cs.shape == self._shape)
         if warm:
-            self.model.update(f=fs if new_f else None, bupper=U, blower=L)
+            # the next sample's matrices keep the workspace and its working set (a
+            # new setup cost more than the node QPs of a two-valve sample)
+            mats = dict(H=self._Hs, A=self._Cs) if self._new_mats else {}
+            self.model.update(f=fs if new_f else None, bupper=U, blower=L, **mats)
+            self._new_mats = False
             v, _, flag, info = self.model.solve()
-            if flag != 1:             # a stale active set can cycle: once more, cold
+            if flag not in (1, -1):   # a stale working set can cycle: once more, cold
                 self.model, warm = None, False
         if not warm:
             self.model = self._daqp.Model()
@@ -208,15 +250,20 @@ class CondensedQP:
             s.update(self.settings)
             self.model.settings = s
             flag, _ = self.model.setup(self._Hs, fs, self._Cs, U, L)
+            self._shape, self._new_mats = self._Cs.shape, False
             if flag < 0:
                 self.model = None
                 raise SolverError(f"DAQP setup failed (exit flag {flag})")
             v, _, flag, info = self.model.solve()
         w = self._D * v
+        if flag == -1:
+            # not trusted (Clarabel decides): on the SE's node QPs, whose Hessian the
+            # inputs of a stuck valve and the mode variables do not enter, DAQP
+            # reported feasible nodes infeasible, cold or warm, every one of 230 such
+            # verdicts in a two-valve tank run; a branch and bound must not prune them
+            raise Unfinished("DAQP reported infeasible")
         if flag != 1:
             self.model = None              # start the next solve from scratch
-            if flag == -1:
-                raise SolverError("DAQP returned infeasible (-1)")
             raise Unfinished(f"DAQP {_FLAGS.get(flag, flag)}")
         x = self._T @ w + self._t0
         if not np.all(np.isfinite(x)):
@@ -232,7 +279,9 @@ class CondensedQP:
         drift, and that must not pass as an optimum (the caller falls back to the
         sparse interior-point solve)."""
         r = A @ x + b
-        scale = 1.0 + np.abs(b) + abs(A) @ np.abs(x)
+        if self._absA is None or self._absA[0] is not A:
+            self._absA = (A, abs(A))          # once a sample, not once a node
+        scale = 1.0 + np.abs(b) + self._absA[1] @ np.abs(x)
         ne = self.ne
         worst = max(np.max(np.abs(r[:ne]) / scale[:ne], initial=0.0),
                     np.max(-r[ne:] / scale[ne:], initial=0.0))

@@ -288,15 +288,15 @@ class OffsetFreeMPC:
         return u
 
     def _plan_status(self, status, plan):
-        counters = dict(nodes=plan.nodes, fallbacks=plan.fallbacks)
+        status = status.worse(Status.OK, nodes=plan.nodes, fallbacks=plan.fallbacks)
         if plan.fallbacks:
-            return status.worse(Status.FALLBACK, plan.fallback, **counters)
+            status = status.worse(Status.FALLBACK, plan.fallback)
+        # both can happen in one sample, and both are recorded
         if plan.status == "time_limit":
-            return status.worse(Status.FALLBACK, "time limit: best plan found so far",
-                                **counters)
-        if plan.status != "optimal":
-            return status.worse(Status.FALLBACK, f"solver status {plan.status}", **counters)
-        return status.worse(Status.OK, **counters)
+            status = status.worse(Status.FALLBACK, "time limit: best plan found so far")
+        elif plan.status != "optimal":
+            status = status.worse(Status.FALLBACK, f"solver status {plan.status}")
+        return status
 
     def _model_input(self, v, u):
         """What the prediction model is driven with: the optimizer's move."""

@@ -102,7 +102,7 @@ class AffineSteps:
 
     def constant(self, c):
         """The time-invariant case: set c."""
-        self.c.value = np.asarray(c, float)
+        assign(self.c, c)
 
     def along(self, step, jacobians, x, W, batch=None):
         """Linearize ``x+ = step(x, w)`` along W from x: A_i, B_i are the Jacobians at
@@ -114,12 +114,14 @@ class AffineSteps:
             X = [x]
             for i in range(self.N):
                 X.append(step(X[-1], W[i]))
-            As, Bs = batch(np.array(X[:-1]), W)
+            X, W = np.array(X), np.asarray(W, float)
+            As, Bs = batch(X[:-1], W)
+            C = X[1:] - np.matmul(As, X[:-1, :, None])[..., 0] \
+                - np.matmul(Bs, W[:, :, None])[..., 0]
             for i in range(self.N):
-                A, B = As[i], Bs[i]
-                assign(self.A[i], A)
-                assign(self.B[i], B)
-                assign(self.c[i], X[i + 1] - A @ X[i] - B @ W[i])
+                assign(self.A[i], As[i])
+                assign(self.B[i], Bs[i])
+                assign(self.c[i], C[i])
             return
         for i in range(self.N):
             A, B = jacobians(x, W[i])
@@ -281,10 +283,9 @@ class DynamicOptimizer:
 
     def set_point(self, x0, u_prev, x_ss, u_ss):
         """Set the Parameters of this sample (call ``dynamics.update`` too)."""
-        self.x0.value = np.asarray(x0, float)
-        self.u_prev.value = np.asarray(u_prev, float)
-        self.x_ss.value = np.asarray(x_ss, float)
-        self.u_ss.value = np.asarray(u_ss, float)
+        for p, v in ((self.x0, x0), (self.u_prev, u_prev), (self.x_ss, x_ss),
+                     (self.u_ss, u_ss)):
+            assign(p, v)
 
     def solve(self, x0, u_prev, x_ss, u_ss):
         """Optimal plan from x0 (call ``dynamics.update`` first).

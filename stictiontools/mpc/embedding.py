@@ -147,8 +147,8 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
     >>> se = StictionEmbeddingMPC(P, HeStiction(5.0, 2.0), N=10, Q=Q, Qs=np.eye(1),
     ...                           x0=z0, u0=[50.0])
     >>> u = se.step(P.h(z0[1:]), [60.0])
-    >>> bool(abs(u[0] - 50.0) > 5.0), str(se.last.status.code)   # it slips at once
-    (True, 'ok')
+    >>> bool(abs(u[0] - 50.0) > 5.0), se.last.status.ok   # it slips at once
+    (True, True)
     """
 
     _state_type = EmbeddingState
@@ -398,7 +398,7 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         if self.bnb is not None:
             seed = None
             for U in seeds:            # the first seed whose modes fit the window
-                modes = plan_modes(self.valve, x[:m], U)[:, self.sticky]
+                modes = plan_modes(self.model.law, x[:m], U)[:, self.sticky]
                 if np.all(modes[self.Nb:] == 0):
                     seed = {(i, j): modes[i, j] for i in range(self.Nb)
                             for j in range(len(self.sticky))}

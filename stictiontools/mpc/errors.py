@@ -12,7 +12,8 @@ class SolverError(RuntimeError):
 
 
 class Unfinished(SolverError):
-    """The condensed solver stopped without an answer (iteration limit, cycling).
+    """The condensed solver stopped without an answer (iteration limit, cycling, an
+    infeasibility verdict it cannot back).
 
     The compiled QP catches it and finishes the solve with its documented fallback
     (Clarabel on the full data); the fallback is recorded in the result.

@@ -164,10 +164,7 @@ class HybridValveDynamics:
         if not self.steps.ltv:
             self.steps.constant(proc.B @ d)
             return
-        law, U = self.model.valve, shifted(plan)
-        chi, W = x[:m], np.empty((self.N, m))
-        for i in range(self.N):
-            chi = W[i] = law.step(chi, U[i])
+        W = self.model.law.simulate(shifted(plan), x[:m])
         self.steps.along(lambda xi, c: proc.f(xi, c + d),
                          lambda xi, c: proc.jacobians(xi, c + d), x[m:], W,
                          batch=lambda X, C: proc.jacobians_batch(X, C + d))
@@ -186,8 +183,10 @@ class ModeBranchAndBound:
     slip up/down at s" for each later s. A child is pruned before any QP when its
     slips alone cost more than the incumbent: each slip moves the valve by at least
     M (s - fD), which the valve-rate weight Q_s of (25) prices, and pays the slip
-    price. Otherwise its bound is the convex-hull relaxation (the same compiled QP,
-    free modes in [0, 1]); a relaxation with integral modes is that subtree's
+    price, on top of a bound of the rest of the cost (one QP without those terms,
+    solved only once a search passes `REST_AFTER` nodes; most samples need two or
+    three nodes, and until then the rest is bounded by 0). Otherwise its bound is
+    the convex-hull relaxation (the same compiled QP, free modes in [0, 1]); a relaxation with integral modes is that subtree's
     optimum. The incumbent starts from the seed plan (the shifted previous plan, or
     the warm start). Exact up to the QP tolerances.
 
@@ -202,6 +201,9 @@ class ModeBranchAndBound:
     price : cvxpy.Parameter, optional
         The objective's price per slip (its value is read at each solve).
     """
+
+    #: nodes searched before the bound of everything but the slips is computed
+    REST_AFTER = 8
 
     def __init__(self, optimizer, time_limit=4.0, slip_weight=None, price=None,
                  rtol=1e-7, atol=1e-9):
@@ -230,8 +232,13 @@ class ModeBranchAndBound:
         return {d.lo_up: lo_up, d.hi_up: hi_up, d.lo_dn: lo_dn, d.hi_dn: hi_dn}
 
     def _relax(self, fixed, extra=None):
-        """Bound, plan and mode values of a node; None when infeasible."""
+        """Bound, plan and mode values of a node; None when infeasible. A leaf (every
+        mode fixed) is solved once a sample: the seed's modes are often the root's."""
         qp, o, d = self.opt.qp, self.opt, self.dyn
+        leaf = tuple(sorted(fixed.items())) if extra is None and len(fixed) == len(
+            self.order) else None
+        if leaf in self._leaves:
+            return self._leaves[leaf]
         self.nodes += 1
         try:
             # the Parameters other than the node's bounds were read by the first node
@@ -239,15 +246,27 @@ class ModeBranchAndBound:
                            refresh=self.nodes == 1, write=False)
         except SolverError as exc:
             self.error = str(exc)
-            return None
-        if res.fallback:
-            self.fallback = res.fallback
-        return (res.objective, qp.value(o.X).copy(), qp.value(o.U).copy(),
-                qp.value(d.d_up).copy(), qp.value(d.d_dn).copy())
+            node = None
+        else:
+            if res.fallback:
+                self.fallback = res.fallback
+            node = (res.objective, qp.value(o.X).copy(), qp.value(o.U).copy(),
+                    qp.value(d.d_up).copy(), qp.value(d.d_dn).copy())
+        if leaf is not None:
+            self._leaves[leaf] = node
+        return node
 
     def _cheap(self, fixed):
         slips = sum(self.slip_cost[j] for (i, j), mode in fixed.items() if mode)
-        return self.rest_bound + slips if slips else 0.0
+        if not slips:
+            return 0.0
+        if self._rest is not None and self.nodes >= self.REST_AFTER:
+            # a long search: one QP without the per-slip terms bounds the rest of
+            # every node's cost (a short one would pay a QP for nothing)
+            node, self._rest = self._relax(*self._rest), None
+            if node is not None:
+                self.rest_bound = node[0]
+        return self.rest_bound + slips
 
     def _pruned(self, bound, best):
         return best is not None and bound >= best[0] - self.atol - self.rtol * abs(best[0])
@@ -279,20 +298,18 @@ class ModeBranchAndBound:
         o = self.opt
         o.set_point(x0, u_prev, x_ss, u_ss)
         self.nodes, self.fallback, self.error, best = 0, "", "", None
+        self._leaves = {}
         fallbacks0 = o.qp.fallbacks
         price = 0.0 if self.price is None else float(self.price.value)
         self.slip_cost = self.slip_weight * self.dyn.least_slip() ** 2 + price
         forced = {(0, j): 0 for j in stuck}
         order = list(forced) + [k for k in self.order if k not in forced]
-        self.rest_bound = 0.0
+        self.rest_bound, self._rest = 0.0, None
         qs = self.opt.qs_scale
         if qs is not None and np.any(self.slip_cost > 0):
             # everything but the valve-rate term and the price, both counted per slip
             extra = {qs: 0.0} if self.price is None else {qs: 0.0, self.price: 0.0}
-            node = self._relax(forced, extra)
-            if node is None:                          # the relaxation is infeasible: so is all
-                raise SolverError(f"branch and bound: no feasible plan ({self.error})")
-            self.rest_bound = node[0]
+            self._rest = (forced, extra)
         if seed_modes is not None and not any(seed_modes[k] for k in forced):
             best = self._relax({k: int(seed_modes[k]) for k in order})
         stack = [(len(forced), forced)]          # (number of fixed pairs, fixed modes)

@@ -11,7 +11,7 @@ import cvxpy as cp
 import numpy as np
 
 from ..linearize import stack_jacobians
-from ._qp import bounds, box, factor
+from ._qp import assign, bounds, box, factor
 from .compiled import CompiledQP
 from .errors import TargetError
 
@@ -123,7 +123,8 @@ class TargetOptimizer:
         base = self._pinned[k]
         lo[k] = self.x_bounds[0][base] if values is None else values
         hi[k] = self.x_bounds[1][base] if values is None else values
-        self.x_lo.value, self.x_hi.value = lo, hi
+        assign(self.x_lo, lo)
+        assign(self.x_hi, hi)
 
     def solve(self, y_sp, d, guess=None, u_sp=None):
         """Target for set point `y_sp` and disturbance estimate `d`.
@@ -148,12 +149,12 @@ class TargetOptimizer:
             not converge, or the answer leaves the bounds).
         """
         m = self.model
-        self.y_sp.value = np.asarray(y_sp, float)
+        assign(self.y_sp, y_sp)
         if u_sp is not None:
-            self.u_sp.value = np.asarray(u_sp, float)
+            assign(self.u_sp, u_sp)
         try:
             if m.linear:
-                self.c.value = m.B @ d + m.offset
+                assign(self.c, m.B @ d + m.offset)
                 res = self.qp.solve()
                 x, u = self.x.value.copy(), self.u.value.copy()
                 it = 1
@@ -163,8 +164,9 @@ class TargetOptimizer:
                 x, u = (np.asarray(v, float) for v in guess)
                 for it in range(1, self.maxiter + 1):
                     Fx, Fu, _ = m.jacobians(x, u, d)
-                    self.Fx.value, self.Fu.value = Fx, Fu
-                    self.c.value = m.f(x, u, d) - Fx @ x - Fu @ u
+                    assign(self.Fx, Fx)
+                    assign(self.Fu, Fu)
+                    assign(self.c, m.f(x, u, d) - Fx @ x - Fu @ u)
                     res = self.qp.solve()
                     x, u = self.x.value.copy(), self.u.value.copy()
                     if np.abs(m.f(x, u, d) - x).max() < self.tol:

@@ -131,12 +131,10 @@ def plan_modes(law, chi_prev, U):
     ndarray of int, shape (T, m)
         SLIP_UP (+1), SLIP_DOWN (-1) or STICK (0) per step and valve.
     """
-    modes = np.empty(U.shape, int)
-    chi = np.asarray(chi_prev, float)
-    for i, u in enumerate(U):
-        modes[i] = law.mode(chi, u)
-        chi = law.step(chi, u)
-    return modes
+    U = np.asarray(U, float)
+    chi = law.simulate(U, chi_prev)
+    before = np.vstack([np.asarray(chi_prev, float).reshape(1, -1), chi[:-1]])
+    return law.mode(before, U)
 
 
 class WarmStart:
