@@ -43,10 +43,11 @@ def main():
     rows = []
     for name, plant, dt, u, z0 in cases(args.samples, rng):
         t = np.arange(args.samples) * dt
-        ours = simulate_open_loop(plant, u, z0)
+        ours = simulate_open_loop(plant, u.T, z0)
         ref = control.input_output_response(plant, t, u.T, z0)
-        err = float(np.abs(ours.y - ref.outputs[:ours.y.shape[1]].T).max())
-        t_ours = best_of(lambda: simulate_open_loop(plant, u, z0))
+        p = ours.outputs.shape[0]
+        err = float(np.abs(ours.outputs - ref.outputs[:p]).max())
+        t_ours = best_of(lambda: simulate_open_loop(plant, u.T, z0))
         t_ref = best_of(lambda: control.input_output_response(plant, t, u.T, z0))
         rows.append(dict(plant=name, samples=args.samples, ours_s=t_ours,
                          python_control_s=t_ref, ratio=t_ref / t_ours, max_abs_diff=err))
