@@ -64,6 +64,10 @@ class ValveParams:
 class _ValveLaw:
     """Parameter handling, travel limits and the simulation loop shared by the laws."""
 
+    #: per-valve parameters as floats, for the plain-float path of a small bank
+    #: (He's law sets them; None: the array path)
+    _rows = None
+
     def _setup(self, limits, **params):
         arrays = {k: as_finite(k, v) for k, v in params.items()}
         try:
@@ -131,7 +135,7 @@ class _ValveLaw:
         """
         u = self._check_sequence(u)
         x = self._initial("x0", x0, u)
-        if getattr(self, "_rows", None) is not None and len(u):
+        if self._rows is not None and len(u):
             # a small bank: the float path of step, without an array per sample
             chi, out = x.ravel().tolist(), []
             for uk in u.reshape(len(u), -1).tolist():

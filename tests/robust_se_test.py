@@ -23,12 +23,14 @@ def se(fs_hat=6.0, fd_hat=2.0, R_wn=0.0, **kw):
                                 **common.TUNING["SE"], **kw)
 
 
-def run(ctrl, R_wn=0.0, scale=0.4, seed=0):
+def run(ctrl, R_wn=0.0, scale=0.4, seed=0, plant=None):
     """The studies' set points, each interval shortened to `scale` but the first (20
-    samples at the operating point, in which the model shows it is good)."""
+    samples at the operating point, in which the model shows it is good), on `plant`
+    (default the studies' plant, fS = 6, fD = 2)."""
     sched = [(sp, n if i == 0 else n * scale) for i, (sp, n) in enumerate(common.SETPOINTS)]
     sp = common.setpoint_schedule(sched)
-    return closed_loop(common.plant(), ctrl, sp, Z0, v_cov=R_wn or None, seed=seed)
+    plant = common.plant() if plant is None else plant
+    return closed_loop(plant, ctrl, sp, Z0, v_cov=R_wn or None, seed=seed)
 
 
 def slips_per_100(res):
@@ -79,12 +81,10 @@ def test_margins_make_planned_slips_happen_on_a_stickier_valve():
     margins act alone). With margins of 1e-3 only, plans slip at |e| = 6.001, which
     the valve ignores: the loop pushes again and again (measured: 66 moves in 100
     samples, squared error 305 against 38)."""
-    sched = [(sp, n if i == 0 else n * 0.4) for i, (sp, n) in enumerate(common.SETPOINTS)]
-    sp = common.setpoint_schedule(sched)
     sticky = common.plant(6.5, 2.0)
-    robust = slips_per_100(closed_loop(sticky, se(adapt=False), sp, Z0))
-    edge = slips_per_100(closed_loop(sticky, se(adapt=False, stick_margin=1e-3,
-                                                 slip_margin=1e-3), sp, Z0))
+    robust = slips_per_100(run(se(adapt=False), plant=sticky))
+    edge = slips_per_100(run(se(adapt=False, stick_margin=1e-3, slip_margin=1e-3),
+                             plant=sticky))
     assert robust < 8.0 and edge > 3 * robust, (robust, edge)
 
 

@@ -21,10 +21,6 @@ _FLAGS = {2: "soft optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
           -7: "time limit"}
 
 
-#: DAQP settings (its own defaults but the iteration limit)
-_DAQP = {"iter_limit": 1000}
-
-
 class CondensedQP:
     """Eliminate the dependent variables of a compiled QP and solve the rest densely.
 
@@ -65,7 +61,7 @@ class CondensedQP:
             raise ValueError(f"condensing needs as many eliminated variables as equality "
                              f"rows: {len(self.dep)} variables for {n_eq} rows (pass "
                              f"the decision variables as keep)")
-        self.settings = (dict(_DAQP) if backend == "daqp" else {}) | dict(settings or {})
+        self.settings = ({"iter_limit": 1000} if backend == "daqp" else {}) | dict(settings or {})
         self._A = self._P = self._vec = None    # data of the current condensation
         self._new_mats, self._shape = True, None   # H, C not yet given to DAQP
         self._blocks = None                        # gathers of A's blocks (_split)
@@ -214,9 +210,8 @@ class CondensedQP:
         if new_P or new_A:
             self._hessian()
             self._new_mats = True
-        new_P = new_P or new_A             # the vectors' factors changed as well
         vec = (q, d, b[:self.ne])
-        new_f = new_P or not (np.array_equal(q, self._vec[0]) and d == self._vec[1]
+        new_f = new_P or new_A or not (np.array_equal(q, self._vec[0]) and d == self._vec[1]
                               and np.array_equal(vec[2], self._vec[2]))
         if new_f:
             self._vectors(q, d, b)

@@ -186,8 +186,8 @@ class ModeBranchAndBound:
     price, on top of a bound of the rest of the cost (one QP without those terms,
     solved only once a search passes `REST_AFTER` nodes; most samples need two or
     three nodes, and until then the rest is bounded by 0). Otherwise its bound is
-    the convex-hull relaxation (the same compiled QP, free modes in [0, 1]); a relaxation with integral modes is that subtree's
-    optimum. The incumbent starts from the seed plan (the shifted previous plan, or
+    the convex-hull relaxation (the same compiled QP, free modes in [0, 1]); a
+    relaxation with integral modes is that subtree's optimum. The incumbent starts from the seed plan (the shifted previous plan, or
     the warm start). Exact up to the QP tolerances.
 
     Parameters
