@@ -52,28 +52,65 @@ def mismatch_offset(ctrl, f=0.8, T=300):
     return float(np.abs(res.outputs[:, -20:] - 13.0).mean(axis=1).max()), res
 
 
-def test_offset_free_under_plant_model_mismatch():
-    """Areas 0.8x, pump gains /0.8, split factors 0.63/0.66: the paper's SE ended
-    1.75 cm off; the default SE ends within 0.05 cm, every sample optimal."""
-    off, res = mismatch_offset(se())
+@pytest.mark.parametrize("f", [0.8, 0.7])
+def test_offset_free_under_plant_model_mismatch(f):
+    """Areas f times the model's, pump gains / f, split factors 0.63/0.66 (steady
+    gains up to 1.8x the model's): the paper's SE ends 1.75 cm off; the default SE
+    within 0.05 cm after 300 samples, every sample optimal."""
+    off, res = mismatch_offset(se(), f)
     assert off < 0.05, off
     assert res.ok
     assert mismatch_offset(StictionEmbeddingMPC.paper(
         PROC, HeStiction([6.0, 0.0], [2.0, 0.0], 1.99), N=50, Nb=3, x0=Z0,
-        u0=common.CHI0, warm_start="four_move", **common.TUNING["SE"]))[0] > 0.5
+        u0=common.CHI0, warm_start="four_move", **common.TUNING["SE"]), f)[0] > 0.5
 
 
 def test_valve_aware_estimator_keeps_the_valve_observable():
     """Mechanism 1, the estimator: with the paper's EKF on model (9) the mismatch loads
-    into the valve position the plans rely on, and the loop never settles."""
-    assert mismatch_offset(se(estimator="ekf"))[0] > 0.5
+    into the valve position the plans rely on (measured: 0.10 cm off)."""
+    assert mismatch_offset(se(estimator="ekf"))[0] > 0.05
 
 
-def test_bias_boost_lets_the_disturbance_follow_a_model_error():
-    ctrl = se()
-    assert isinstance(ctrl.ekf, ValveEKF)
-    ctrl.ekf.boost = 1.0                      # the disturbance as slow as under noise
-    assert mismatch_offset(ctrl)[0] > 0.05
+def test_held_valve_states_do_not_inflate_the_process_covariance():
+    """Mechanism 1b: while friction is not learned, a slip in the time update must
+    not pour the (uncorrectable) valve variance into the process states. Without it
+    the sticky valve's variance grew to 3e3 in the 0.7x loop and its input
+    disturbance stopped learning (3.1 cm off)."""
+    def predicted(p_valve):
+        ekf = se().ekf
+        ekf.learning = False
+        ekf.P[0, 0] = p_valve
+        ekf.predict(np.r_[common.CHI0[0] + 20.0, common.CHI0[1]])     # a slip
+        return ekf.P[2:6, 2:6].copy(), ekf.P[0, 0]
+    held, p_after = predicted(1e3)
+    known, _ = predicted(0.0)
+    np.testing.assert_allclose(held, known, rtol=0, atol=1e-15)
+    assert p_after == 1e3
+
+
+def test_target_filter_stops_the_hunting_under_mismatch():
+    """Mechanism 1c, the target's disturbance filter: at 0.7x every slip shakes the
+    estimate and a target that follows it sends the next slip astray (measured:
+    1.2 cm off after 300 samples, the sticky valve in a limit cycle)."""
+    assert mismatch_offset(se(target_filter=1.0), f=0.7)[0] > 0.5
+
+
+def test_bias_boost_lets_the_disturbance_follow_a_step():
+    """Mechanism 1d, the bias boost: a +3 % step on valve 1's process input at sample
+    40; without the boost the disturbance is as slow as under noise (measured: 0.09
+    against 0.02 cm off after 260 samples)."""
+    T = 300
+    dist = np.zeros((2, T))
+    dist[0, 40:] = 3.0
+
+    def offset(boost):
+        ctrl = se()
+        assert isinstance(ctrl.ekf, ValveEKF)
+        ctrl.ekf.boost = boost
+        res = closed_loop(common.plant(), ctrl, [13.0, 13.0], Z0, T=T,
+                          input_disturbance=dist)
+        return float(np.abs(res.outputs[:, -20:] - 13.0).mean(axis=1).max())
+    assert offset(100.0) < 0.05 < offset(1.0)
 
 
 def test_margins_make_planned_slips_happen_on_a_stickier_valve():
@@ -91,9 +128,12 @@ def test_margins_make_planned_slips_happen_on_a_stickier_valve():
 @pytest.mark.slow   # 300 noisy samples twice (-m slow)
 def test_hold_buys_no_slip_for_noise_sized_target_wander():
     """Mechanism 3, the target hold: R_wn = 1e-2; without it the valve slips for
-    target changes the noise made."""
-    robust = slips_per_100(run(se(R_wn=1e-2), R_wn=1e-2, scale=1.0))
-    free = slips_per_100(run(se(R_wn=1e-2, hold=None), R_wn=1e-2, scale=1.0))
+    target changes the noise made. The target filter is off, so that the hold acts
+    alone (the filter damps the same wander: with it, 1.3 against 2.1 slips per 100
+    at this seed, 0.9 against 2.1 at seed 1)."""
+    robust = slips_per_100(run(se(R_wn=1e-2, target_filter=1.0), R_wn=1e-2, scale=1.0))
+    free = slips_per_100(run(se(R_wn=1e-2, hold=None, target_filter=1.0), R_wn=1e-2,
+                             scale=1.0))
     assert free > 2 * robust, (robust, free)
 
 

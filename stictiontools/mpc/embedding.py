@@ -42,6 +42,7 @@ class EmbeddingState(ControllerState):
     friction: FrictionState = None    #: the friction learner's memory
     fd: np.ndarray = None             #: fD_hat of the sticky valves, as learned
     held: bool = False                #: the last target kept the sticky valves at rest
+    d_target: np.ndarray = None       #: the disturbance estimate the target uses (filtered)
 
 
 #: node-QP tolerances: a plan's valve positions within 1e-6 of the valve law's (an
@@ -135,6 +136,13 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         hypothesis is tested.
     slip_price : float, default 0
         Cost of one planned slip (a slip wears the valve), in units of the objective.
+    target_filter : float in (0, 1], default 0.1
+        The target sees the disturbance estimate through a first-order filter that
+        moves this fraction of the way each sample (time constant about
+        1 / target_filter samples); the plan sees the estimate itself. Under a model
+        error every slip shakes the estimate, and a target that follows the shake
+        sends the next slip where the transient says: the valve hunts. 1: the target
+        follows the estimate (the paper).
     N, Q, x0, u0, QN, Qss, Rss, bounds, EKF tuning, solver : see
         :class:`~.controllers.OffsetFreeMPC` (keywords only).
 
@@ -157,7 +165,8 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
                  R=None, S=None, a=2.5, warm_start=None, miqp="bnb", time_limit=4.0,
                  valve_tail=1e6, friction_tolerance=0.25, stick_margin=None,
                  slip_margin=None, estimator="valve", hold=3.0, adapt=True, settle=5,
-                 slip_price=0.0, solver=None, solver_opts=None, **kwargs):
+                 slip_price=0.0, target_filter=0.1, solver=None, solver_opts=None,
+                 **kwargs):
         if not isinstance(valve, HeStiction):
             raise TypeError("valve must be a HeStiction (the controller's valve model)")
         if not a > 2:
@@ -188,6 +197,9 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
                                                        friction_tolerance)):
             if not val >= 0:
                 raise ValueError(f"{name} must be >= 0 (got {val!r})")
+        if not 0 < target_filter <= 1:
+            raise ValueError(f"target_filter must be in (0, 1] (got {target_filter!r})")
+        self.target_filter = float(target_filter)
         if hold is not None and not hold > 0:
             raise ValueError(f"hold must be > 0 standard deviations, or None (got {hold!r})")
         if isinstance(settle, bool) or int(settle) != settle or settle < 1:
@@ -257,9 +269,11 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
     @classmethod
     def paper(cls, process, valve, **kwargs):
         """The paper's formulation on our MIQP: exact friction assumed (margins of
-        1e-3 only), the paper's EKF on model (9), free targets, no adaptation. The
-        terminal valve weight, the MIQP and the first-move centering stay ours."""
-        kw = dict(friction_tolerance=0.0, estimator="ekf", hold=None, adapt=False)
+        1e-3 only), the paper's EKF on model (9), free targets on the unfiltered
+        disturbance, no adaptation. The terminal valve weight, the MIQP and the
+        first-move centering stay ours."""
+        kw = dict(friction_tolerance=0.0, estimator="ekf", hold=None, adapt=False,
+                  target_filter=1.0)
         kw.update(kwargs)
         return cls(process, valve, **kw)
 
@@ -357,8 +371,12 @@ class StictionEmbeddingMPC(OffsetFreeMPC):
         """The target (22); with `hold`, sticky valves at rest stay where they are
         when that costs no more than `hold` times the measurement noise the estimator
         knows (sqrt of R_kf) on any output: the target is then solved with them
-        pinned, and noise-sized target wander buys no slip."""
+        pinned, and noise-sized target wander buys no slip. Both see the disturbance
+        through `target_filter`."""
         st = self.state
+        if self.target_filter < 1 and st.d_target is not None:
+            d = st.d_target + self.target_filter * (np.asarray(d, float) - st.d_target)
+        st.d_target = d = np.array(d, float)
         self.target.pin()
         free = super()._solve_target(y_sp, d)
         st.held = False
@@ -470,7 +488,7 @@ class PureWarmStartMPC(StictionEmbeddingMPC):
     def __init__(self, process, valve, **kwargs):
         kwargs["warm_start"] = "four_move"
         for k, v in dict(friction_tolerance=0.0, estimator="ekf", hold=None,
-                         adapt=False).items():
+                         adapt=False, target_filter=1.0).items():
             kwargs.setdefault(k, v)
         super().__init__(process, valve, **kwargs)
 

@@ -277,10 +277,37 @@ class ValveEKF(EKF):
         self._track(y)
         return out
 
+    def _friction_states(self):
+        """Indices of the sticky valve positions and of the fD offsets that move them."""
+        m = self.model
+        return np.r_[m.valves.sticky, np.arange(m.n + m.m, m.n + m.nd)]
+
+    def _held(self, fn):
+        """Run ``fn`` with the friction states held: known values in it (no covariance
+        with anything), their own covariance block put back afterwards."""
+        st, k = self.state, self._friction_states()
+        Pk = st.P[np.ix_(k, k)].copy()
+        st.P[k, :] = 0.0
+        st.P[:, k] = 0.0
+        try:
+            return fn()
+        finally:
+            st.P[np.ix_(k, k)] = Pk
+
+    def predict(self, u):
+        """Time update (13). While friction is not learned (:attr:`learning` False)
+        the valve positions and fD are held here too: a slip would otherwise pour
+        their variance, which no measurement update may reduce, into the process
+        states (measured: the sticky valve's variance grew to 3e3 % ^2 in a loop on a
+        plant 0.7x the model), and the input disturbance of that valve, masked by it,
+        would stop learning."""
+        if self.learning or not len(self._friction_states()):
+            return super().predict(u)
+        return self._held(lambda: super(ValveEKF, self).predict(u))
+
     def _correct(self, y):
         m, st = self.model, self.state
-        # the friction states and the sticky valve positions they move
-        k = np.r_[m.valves.sticky, np.arange(m.n + m.m, m.n + m.nd)]
+        k = self._friction_states()
         Ca = np.hstack([m.C, np.zeros((m.p, m.nd))])
         yv = np.asarray(y, float)
         ok = np.isfinite(yv)
@@ -290,10 +317,5 @@ class ValveEKF(EKF):
             if not self.learning or float(e @ np.linalg.solve(S, e)) > self.learn_gate:
                 # beyond what fD can explain (or learning is off): update the rest,
                 # fD and the valves held
-                Pk = st.P[np.ix_(k, k)].copy()
-                st.P[k, :] = 0.0
-                st.P[:, k] = 0.0
-                out = super().correct(y)
-                st.P[np.ix_(k, k)] = Pk
-                return out
+                return self._held(lambda: super(ValveEKF, self).correct(y))
         return super().correct(y)
