@@ -134,6 +134,46 @@ def test_bad_records_name_the_file_and_the_problem(tmp_path, sticky, problem, me
     assert main(["diagnose", str(path), "--no-progress"]) == 2
 
 
+def write_isdb(path, sticky, healthy):
+    """An isdb10.mat-shaped file: cdata.<sector>.loopN structures (MATLAB v5)."""
+    from scipy.io import savemat
+    loop = lambda r, **kw: dict(PV=r.pv, OP=r.op, SP=r.sp, **kw)
+    savemat(path, {"cdata": {
+        "chemicals": {"loop1": loop(sticky, Ts=10.0, comments="valve stiction"),
+                      "loop2": dict(PV=healthy.pv, Ts=1.0)},        # no OP: skipped
+        "pulpPapers": {"loop3": dict(PV=healthy.pv, OP=healthy.op, SP=healthy.sp[:50],
+                                     Ts=0.0, comments="good")}}})
+    return path
+
+
+def test_isdb_reader_loops_fields_and_sector(tmp_path, sticky, healthy):
+    from stictiontools.diagnosis import read_isdb
+    path = write_isdb(tmp_path / "isdb10.mat", sticky, healthy)
+    loops = read_isdb(path)
+    assert sorted(loops) == ["chemicals/loop1", "pulpPapers/loop3"]
+    one, three = loops["chemicals/loop1"], loops["pulpPapers/loop3"]
+    assert one.ts == 10.0 and one.source == "valve stiction"
+    np.testing.assert_allclose(one.pv, sticky.pv)
+    np.testing.assert_allclose(one.op, sticky.op)
+    np.testing.assert_allclose(one.sp, sticky.sp)
+    # a set point of another length is not this loop's: the default (mean PV) instead
+    assert three.ts == 1.0 and float(three.sp[0]) == pytest.approx(np.mean(healthy.pv))
+    assert list(read_isdb(path, sector="pulpPapers")) == ["pulpPapers/loop3"]
+    with pytest.raises(ValueError, match="no loops found in sector 'mining'"):
+        read_isdb(path, sector="mining")
+
+
+def test_isdb_reader_refuses_other_files(tmp_path):
+    from scipy.io import savemat
+    from stictiontools.diagnosis import read_isdb
+    savemat(tmp_path / "other.mat", {"x": np.arange(3.0)})
+    with pytest.raises(ValueError, match="no 'cdata'"):
+        read_isdb(tmp_path / "other.mat")
+    (tmp_path / "text.mat").write_text("not a MATLAB file")
+    with pytest.raises(ValueError, match="cannot read as a MATLAB file"):
+        read_isdb(tmp_path / "text.mat")
+
+
 def test_directory_without_csv_is_an_error(tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("nothing")
     assert main(["diagnose", str(tmp_path), "--no-progress"]) == 2

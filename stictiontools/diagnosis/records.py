@@ -179,10 +179,11 @@ def read_isdb(path, sector=None):
         Keyed ``"<sector>/loopN"``; each record's ``source`` holds the ISDB comment.
     """
     from scipy.io import loadmat
+    from scipy.io.matlab import MatReadError
 
     try:
         mat = loadmat(path, squeeze_me=True, struct_as_record=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, MatReadError) as exc:     # a truncated or text file
         raise ValueError(f"{path}: cannot read as a MATLAB file ({exc})") from None
     if "cdata" not in mat:
         raise ValueError(f"{path}: no 'cdata' structure (not an ISDB file)")
