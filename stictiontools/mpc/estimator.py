@@ -298,7 +298,7 @@ class ValveEKF(EKF):
         """Time update (13). While friction is not learned (:attr:`learning` False)
         the valve positions and fD are held here too: a slip would otherwise pour
         their variance, which no measurement update may reduce, into the process
-        states (measured: the sticky valve's variance grew to 3e3 % ^2 in a loop on a
+        states (measured: the sticky valve's variance grew to 3e3 %^2 in a loop on a
         plant 0.7x the model), and the input disturbance of that valve, masked by it,
         would stop learning."""
         if self.learning or not len(self._friction_states()):
