@@ -91,26 +91,44 @@ def test_held_valve_states_do_not_inflate_the_process_covariance():
 def test_target_filter_stops_the_hunting_under_mismatch():
     """Mechanism 1c, the target's disturbance filter: at 0.7x every slip shakes the
     estimate and a target that follows it sends the next slip astray (measured:
-    1.2 cm off after 300 samples, the sticky valve in a limit cycle)."""
-    assert mismatch_offset(se(target_filter=1.0), f=0.7)[0] > 0.5
+    0.11 cm off after 300 samples, 45 valve moves against 28)."""
+    assert mismatch_offset(se(target_filter=1.0), f=0.7)[0] > 0.05
+
+
+def moves_after(res, k0=100):
+    return int((np.abs(np.diff(res.chi[0, k0:])) > 1e-9).sum())
+
+
+def test_slow_sticky_disturbance_keeps_slips_from_hunting():
+    """Mechanism 1e: the sticky valve's input disturbance is slow (Q 1e-5, a healthy
+    valve's 1e-3). With 1e-3, at 0.8x and set point [12.5, 13.5] every slip's
+    transient sends the next one (measured: 80 slips after sample 100, 0.20 cm
+    off); with 1e-5 the valve settles."""
+    Q = np.diag([0, 0, 1e-5, 1e-5, 1e-5, 1e-5, 1e-3, 1e-3, 1e-6])
+    sp = [12.5, 13.5]
+    fast = closed_loop(mismatched_plant(0.8), se(ekf_Q=Q), sp, Z0, T=300)
+    slow = closed_loop(mismatched_plant(0.8), se(), sp, Z0, T=300)
+    assert moves_after(slow) <= 4 and moves_after(fast) > 20, \
+        (moves_after(slow), moves_after(fast))
 
 
 def test_bias_boost_lets_the_disturbance_follow_a_step():
     """Mechanism 1d, the bias boost: a +3 % step on valve 1's process input at sample
-    40; without the boost the disturbance is as slow as under noise (measured: 0.09
-    against 0.02 cm off after 260 samples)."""
+    40; without the boost the disturbance is as slow as under noise (measured:
+    squared error of the levels 19.9 against 6.1 cm^2 after the step)."""
     T = 300
     dist = np.zeros((2, T))
     dist[0, 40:] = 3.0
 
-    def offset(boost):
+    def squared_error(boost):
         ctrl = se()
         assert isinstance(ctrl.ekf, ValveEKF)
         ctrl.ekf.boost = boost
         res = closed_loop(common.plant(), ctrl, [13.0, 13.0], Z0, T=T,
                           input_disturbance=dist)
-        return float(np.abs(res.outputs[:, -20:] - 13.0).mean(axis=1).max())
-    assert offset(100.0) < 0.05 < offset(1.0)
+        return float(((res.outputs[:, 40:] - 13.0) ** 2).sum())
+    boosted, slow = squared_error(100.0), squared_error(1.0)
+    assert 2 * boosted < slow, (boosted, slow)
 
 
 def test_margins_make_planned_slips_happen_on_a_stickier_valve():

@@ -216,7 +216,12 @@ class ValveEKF(EKF):
         Prior standard deviation of each sticky valve's fD (% of travel).
     Q : array_like, optional
         Process noise of [z; d_u; dfD]; its valve-position block is replaced by
-        zeros. Default blkdiag(0, 1e-5 I_n, 1e-3 I_m, 1e-6 I).
+        zeros. Default blkdiag(0, 1e-5 I_n, q_u, 1e-6 I), q_u 1e-3 for a healthy
+        valve's input disturbance and 1e-5 for a sticky one's: a sticky valve's
+        disturbance is taught mostly by its slips, where a model error looks
+        largest, and a fast one turns every slip's transient into the next slip
+        (measured: a plant 0.8x the model at [12.5, 13.5], 80 slips after sample 100
+        with 1e-3, none with 1e-5).
     learn_gate : float, default 30
     boost : float, default 100
         Factor on the disturbance noise while the innovations are biased: their
@@ -232,8 +237,8 @@ class ValveEKF(EKF):
         m, n, ms = model.m, model.n, model.nd - model.m
         N = n + model.nd
         if Q is None:
-            Q = np.diag(np.r_[np.zeros(m), np.full(n - m, 1e-5), np.full(m, 1e-3),
-                              np.full(ms, 1e-6)])
+            q_u = np.where(model.valves.healthy, 1e-3, 1e-5)
+            Q = np.diag(np.r_[np.zeros(m), np.full(n - m, 1e-5), q_u, np.full(ms, 1e-6)])
         Q = as_matrix("Q", Q, (N, N)).copy()
         Q[:m, :] = Q[:, :m] = 0.0
         if P0 is None:
