@@ -192,7 +192,7 @@ def _parser():
     val.set_defaults(func=_valve)
     rep = sub.add_parser("reproduce", help="the paper's studies: figures, tables")
     rep.add_argument("study", help="fig9, fig12, fig14, table2, fig15, all (these five) "
-                     "or robustness (its own: about 23 minutes on 2 cores)")
+                     "or robustness (its own: 7-23 minutes on 2 cores)")
     rep.add_argument("--out", default="results", help="output directory (default results)")
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.add_argument("--quick", action="store_true",
