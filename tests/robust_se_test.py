@@ -100,7 +100,7 @@ def moves_after(res, k0=100):
 
 
 def test_slow_sticky_disturbance_keeps_slips_from_hunting():
-    """Mechanism 1e: the sticky valve's input disturbance is slow (Q 1e-5, a healthy
+    """Mechanism 1d: the sticky valve's input disturbance is slow (Q 1e-5, a healthy
     valve's 1e-3). With 1e-3, at 0.8x and set point [12.5, 13.5] every slip's
     transient sends the next one (measured: 80 slips after sample 100, 0.20 cm
     off); with 1e-5 the valve settles."""
@@ -113,7 +113,7 @@ def test_slow_sticky_disturbance_keeps_slips_from_hunting():
 
 
 def test_bias_boost_lets_the_disturbance_follow_a_step():
-    """Mechanism 1d, the bias boost: a +3 % step on valve 1's process input at sample
+    """Mechanism 1e, the bias boost: a +3 % step on valve 1's process input at sample
     40; without the boost the disturbance is as slow as under noise (measured:
     squared error of the levels 19.9 against 6.1 cm^2 after the step)."""
     T = 300
@@ -147,8 +147,8 @@ def test_margins_make_planned_slips_happen_on_a_stickier_valve():
 def test_hold_buys_no_slip_for_noise_sized_target_wander():
     """Mechanism 3, the target hold: R_wn = 1e-2; without it the valve slips for
     target changes the noise made. The target filter is off, so that the hold acts
-    alone (the filter damps the same wander: with it, 1.3 against 2.1 slips per 100
-    at this seed, 0.9 against 2.1 at seed 1)."""
+    alone (measured: 1.3 against 3.0 slips per 100; the filter damps the same wander,
+    with it on: 1.3 against 2.1)."""
     robust = slips_per_100(run(se(R_wn=1e-2, target_filter=1.0), R_wn=1e-2, scale=1.0))
     free = slips_per_100(run(se(R_wn=1e-2, hold=None, target_filter=1.0), R_wn=1e-2,
                              scale=1.0))
