@@ -33,9 +33,13 @@ def run(ctrl, R_wn=0.0, scale=0.4, seed=0, plant=None):
     return closed_loop(plant, ctrl, sp, Z0, v_cov=R_wn or None, seed=seed)
 
 
+def valve_moves(res, k0=0):
+    """Samples from k0 on at which the sticky valve moved."""
+    return np.abs(np.diff(res.chi[0, k0:])) > 1e-9
+
+
 def slips_per_100(res):
-    moves = np.abs(np.diff(res.chi[0])) > 1e-9
-    return 100.0 * moves.sum() / moves.size
+    return 100.0 * valve_moves(res).mean()
 
 
 def mismatched_plant(f):
@@ -47,9 +51,10 @@ def mismatched_plant(f):
                         valve(0.0, 0.0, dt=5.0, name="V2")], tank.discretize(5.0))
 
 
-def mismatch_offset(ctrl, f=0.8, T=300):
-    res = closed_loop(mismatched_plant(f), ctrl, [13.0, 13.0], Z0, T=T)
-    return float(np.abs(res.outputs[:, -20:] - 13.0).mean(axis=1).max()), res
+def mismatch_offset(ctrl, f=0.8, T=300, sp=(13.0, 13.0)):
+    res = closed_loop(mismatched_plant(f), ctrl, list(sp), Z0, T=T)
+    off = np.abs(res.outputs[:, -20:] - np.array(sp, float)[:, None]).mean(axis=1).max()
+    return float(off), res
 
 
 @pytest.mark.parametrize("f", [0.8, 0.7])
@@ -95,21 +100,15 @@ def test_target_filter_stops_the_hunting_under_mismatch():
     assert mismatch_offset(se(target_filter=1.0), f=0.7)[0] > 0.05
 
 
-def moves_after(res, k0=100):
-    return int((np.abs(np.diff(res.chi[0, k0:])) > 1e-9).sum())
-
-
 def test_slow_sticky_disturbance_keeps_slips_from_hunting():
     """Mechanism 1d: the sticky valve's input disturbance is slow (Q 1e-5, a healthy
     valve's 1e-3). With 1e-3, at 0.8x and set point [12.5, 13.5] every slip's
     transient sends the next one (measured: 80 slips after sample 100, 0.20 cm
     off); with 1e-5 the valve settles."""
     Q = np.diag([0, 0, 1e-5, 1e-5, 1e-5, 1e-5, 1e-3, 1e-3, 1e-6])
-    sp = [12.5, 13.5]
-    fast = closed_loop(mismatched_plant(0.8), se(ekf_Q=Q), sp, Z0, T=300)
-    slow = closed_loop(mismatched_plant(0.8), se(), sp, Z0, T=300)
-    assert moves_after(slow) <= 4 and moves_after(fast) > 20, \
-        (moves_after(slow), moves_after(fast))
+    fast = valve_moves(mismatch_offset(se(ekf_Q=Q), sp=(12.5, 13.5))[1], 100).sum()
+    slow = valve_moves(mismatch_offset(se(), sp=(12.5, 13.5))[1], 100).sum()
+    assert slow <= 4 and fast > 20, (slow, fast)
 
 
 def test_bias_boost_lets_the_disturbance_follow_a_step():
