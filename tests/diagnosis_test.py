@@ -37,10 +37,13 @@ def healthy():
 
 # ---- valve law used by the identification ---------------------------------------
 @pytest.mark.parametrize("fs, fd", [(0.0, 0.0), (3.0, 0.0), (4.0, 2.5), (2.0, 2.0)])
-def test_he_positions_is_hes_law_with_unit_overshoot(fs, fd):
+@pytest.mark.parametrize("start", [0.0, -1.0, 0.6])
+def test_he_positions_is_hes_law_with_unit_overshoot(fs, fd, start):
     u = 50 + np.cumsum(np.random.default_rng(4).normal(size=500))
-    expected = HeStiction(fs, fd, M=1.0, limits=None).simulate(u, x0=u[0])
-    np.testing.assert_allclose(he_positions(u, [fs], [fd])[0], expected, rtol=0, atol=1e-12)
+    x0 = u[0] + start * fs
+    expected = HeStiction(fs, fd, M=1.0, limits=None).simulate(u, x0=x0)
+    np.testing.assert_allclose(he_positions(u, [fs], [fd], x0)[0], expected, rtol=0,
+                               atol=1e-12)
 
 
 # ---- indices ----------------------------------------------------------------------
@@ -74,11 +77,38 @@ def test_open_loop_friction_and_delay_are_recovered():
     assert fit.delay == 4 and fit.improvement > 1.2 and fit.evidence > 50
 
 
+def within(fit, fs, fd):
+    """The issue's tolerance on simulated loops."""
+    return abs(fit.fs - fs) <= max(0.5, 0.2 * fs) and abs(fit.fd - fd) <= max(0.5, 0.3 * fs)
+
+
+@pytest.mark.parametrize("tau, theta, fs, fd, seed", [(40.0, 3.0, 4.5, 1.8, 2),
+                                                      (17.0, 4.0, 3.3, 1.8, 3)])
+def test_the_dense_stage_finds_the_narrow_minimum_beside_the_dead_band(tau, theta, fs, fd,
+                                                                       seed):
+    rec = simulate_loop(tau, theta, fs, fd, snr=30.0, seed=seed)
+    coarse = fit_hammerstein(rec.op, rec.pv, n_dense=0)
+    assert not within(coarse, fs, fd) and coarse.fd > 0.9 * coarse.fs   # a dead band
+    fit = fit_hammerstein(rec.op, rec.pv)
+    assert within(fit, fs, fd)
+
+
+@pytest.mark.parametrize("tau, theta, fs, fd, seed", [(30.0, 8.0, 6.0, 2.0, 2),
+                                                      (25.0, 5.0, 5.0, 1.0, 2)])
+def test_the_valve_start_is_identified(tau, theta, fs, fd, seed):
+    # the simulated valve starts at 50, the first OP is 50 plus the controller's
+    # reaction to the first noise sample: started there, the model slips at other
+    # instants for the whole record
+    rec = simulate_loop(tau, theta, fs, fd, snr=30.0, seed=seed)
+    assert not within(fit_hammerstein(rec.op, rec.pv, starts=(0.0,)), fs, fd)
+    fit = fit_hammerstein(rec.op, rec.pv)
+    assert within(fit, fs, fd) and abs(fit.x0 - rec.op[0]) > 2.0
+
+
 def test_sticky_loop_is_flagged_and_its_friction_recovered(sticky):
     d = diagnose(sticky)
     assert d.stiction is True and d.oscillating
-    assert abs(d.fs - 6.0) <= max(0.5, 0.2 * 6.0)
-    assert abs(d.fd - 3.0) <= max(0.5, 0.3 * 6.0)
+    assert within(d, 6.0, 3.0)
     assert 0 <= d.score <= 1 and d.fs_std >= 0
 
 

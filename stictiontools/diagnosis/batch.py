@@ -126,13 +126,12 @@ def plot_diagnosis(record, result, path):
 
     from ..plotting import figure, save
     from .hammerstein_id import he_positions
+    from .verdict import _prepare
 
-    q = result.decimation
-    n = record.n // q
-    block = lambda v: v[:n * q].reshape(n, q).mean(axis=1)
-    op, pv = block(record.op), block(record.pv)
+    op, pv, sp, q, _ = _prepare(record)    # the samples the model was fitted to
+    n = len(op)
     m = result.model
-    x = he_positions(op, [m.fs], [m.fd])[0]
+    x = he_positions(op, [m.fs], [m.fd], m.x0)[0]
     sim = x - x[0]
     for _ in range(m.order):
         sim = lfilter([1 - m.pole], [1, -m.pole], sim)
@@ -150,7 +149,7 @@ def plot_diagnosis(record, result, path):
     a1.legend(fontsize=8)
     a2.plot(t, pv, lw=0.7, label="PV")
     a2.plot(t, sim, lw=0.7, label="model")
-    a2.plot(t, block(record.sp), lw=0.7, color="k", label="SP")
+    a2.plot(t, sp, lw=0.7, color="k", label="SP")
     a2.legend(fontsize=8)
     a3.plot(t, op, lw=0.7, label="OP")
     a3.plot(t, x, lw=0.7, label="fitted valve position")

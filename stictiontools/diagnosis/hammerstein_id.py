@@ -1,9 +1,9 @@
 """Stiction quantification: He's law (4) with M = 1, then a linear model with delay.
 
-Separable output-error identification from OP to PV: a grid over (fS, fD) and over the
-pole and delay of a first- or second-order model, gain and bias by least squares, then
-a finer grid around the best point. Slow disturbances are removed by one linear
-high-pass filter applied to both signals, which commutes with the linear block.
+Prediction-error identification from OP to PV: grids over (fS, fD) and over the pole,
+order and delay of the linear block (gain and bias by least squares), then a dense
+(fS, fD) grid over several starts of the valve with the linear block held. Slow
+disturbances enter through an integrated-noise model (or a linear high-pass).
 """
 from dataclasses import dataclass
 
@@ -40,6 +40,9 @@ class HammersteinFit:
         ``n_eff * log(improvement)``: the improvement in units of its noise level
         (a likelihood-ratio statistic; about chi-square with 2 degrees of freedom
         for a valve without stiction).
+    x0 : float
+        Valve position before the first sample (``he_positions(op, [fs], [fd], x0)``
+        is the fitted valve).
     """
 
     fs: float
@@ -54,9 +57,10 @@ class HammersteinFit:
     linear_fit: float
     improvement: float
     evidence: float
+    x0: float = np.nan
 
 
-def he_positions(op, fs, fd):
+def he_positions(op, fs, fd, x0=None):
     """Valve positions under He's law with M = 1 for many (fS, fD) at once.
 
     Parameters
@@ -65,22 +69,29 @@ def he_positions(op, fs, fd):
         Controller output.
     fs, fd : array_like, shape (G,)
         Friction pairs, 0 <= fd <= fs.
+    x0 : float or array_like, shape (G,), optional
+        Valve position before the first sample (default the first OP sample). A
+        sticky valve remembers it: two starts within fS of OP give different slip
+        instants, often for the whole record.
 
     Returns
     -------
     ndarray, shape (G, N)
-        Positions, starting from the first OP sample.
+        Positions at the samples of `op`.
 
     Examples
     --------
     >>> he_positions([0.0, 3.0, 6.0, 6.0, 4.0], [5.0], [2.0]).tolist()
     [[0.0, 0.0, 4.0, 4.0, 4.0]]
+    >>> he_positions([0.0, 3.0, 6.0, 6.0, 4.0], [5.0], [2.0], x0=-2.5).tolist()
+    [[-2.5, 1.0, 1.0, 1.0, 1.0]]
     """
     op = np.asarray(op, float)
     fs = np.asarray(fs, float)
     fd = np.asarray(fd, float)
     out = np.empty((len(fs), len(op)))
-    x = np.full(len(fs), op[0])
+    x = np.array(np.broadcast_to(op[0] if x0 is None else np.asarray(x0, float),
+                                 fs.shape), float)
     for k, u in enumerate(op):
         e = u - x
         slip = np.abs(e) > fs
@@ -103,38 +114,79 @@ def _poles(n_samples_max):
     return np.exp(-1.0 / tau)
 
 
-def _costs(xf, yf, poles, delays):
-    """Least-squares cost of yf ~ K G(q) xf + c for every row of xf, pole and delay.
-
-    Returns costs (G, 2, P, D) and gains of the same shape. The delayed windows of
-    the filtered input are never formed: each sum over a window is one product with
-    a (N, D) matrix of shifted copies of the output (or of ones).
-    """
-    G, N = xf.shape
+def _windows(yf, delays, N):
+    """Column j holds the centred output (or ones) where the window of delay d_j
+    lies in a length-N input: every sum over a window is one matrix product."""
     dmax = int(max(delays))
-    n = N - dmax
     ys = yf[dmax:] - yf[dmax:].mean()
-    yy = ys @ ys
-    # column j holds ys (or ones) placed where the window of delay d_j lies in z
     Y = np.zeros((N, len(delays)))
     ones = np.zeros_like(Y)
     for j, d in enumerate(delays):
         Y[dmax - d:N - d, j] = ys
         ones[dmax - d:N - d, j] = 1.0
+    return Y, ones, ys @ ys, N - dmax
+
+
+def _ls(z, windows):
+    """Costs and gains (G, D) of the least-squares fit of gain and bias."""
+    Y, ones, yy, n = windows
+    zy = z @ Y                             # ys has zero mean: no centring term
+    s1 = z @ ones
+    zz = (z * z) @ ones - s1 * s1 / n
+    ok = zz > 1e-12 * (1.0 + np.abs(s1))
+    k = np.where(ok, zy / np.where(ok, zz, 1.0), 0.0)
+    return (yy - k * zy) / n, k
+
+
+def _costs(xf, yf, poles, delays):
+    """Least-squares cost of yf ~ K G(q) xf + c for every row of xf, pole and delay.
+
+    Returns costs (G, 2, P, D) and gains of the same shape. The delayed windows of
+    the filtered input are never formed (:func:`_windows`).
+    """
+    G, N = xf.shape
+    win = _windows(yf, delays, N)
     costs = np.empty((G, 2, len(poles), len(delays)))
     gains = np.empty_like(costs)
     for i, a in enumerate(poles):
         z = xf
         for o in range(2):
             z = lfilter([1 - a], [1, -a], z, axis=-1)
-            zy = z @ Y                     # ys has zero mean: no centring term
-            s1 = z @ ones
-            zz = (z * z) @ ones - s1 * s1 / n
-            ok = zz > 1e-12 * (1.0 + np.abs(s1))
-            k = np.where(ok, zy / np.where(ok, zz, 1.0), 0.0)
-            costs[:, o, i, :] = (yy - k * zy) / n
-            gains[:, o, i, :] = k
+            costs[:, o, i, :], gains[:, o, i, :] = _ls(z, win)
     return costs, gains
+
+
+class _Prefilter:
+    """v -> L(q) (v - v_0) with L = b / a, its first `cut` samples (the transient)
+    dropped; ``with_model`` is L times the linear block, in one pass."""
+
+    def __init__(self, b, a, cut=50):
+        self.b, self.a, self.cut = np.asarray(b, float), np.asarray(a, float), cut
+
+    def __call__(self, v):
+        return lfilter(self.b, self.a, v - v[..., :1], axis=-1)[..., self.cut:]
+
+    def with_model(self, pole, order):
+        return _Prefilter(np.convolve(self.b, [(1 - pole) ** order]),
+                          np.convolve(self.a, np.poly(np.full(order, pole))), self.cut)
+
+
+class _Highpass:
+    """v minus its centred moving average over w samples (w odd), edges cut."""
+
+    def __init__(self, w):
+        self.w = w
+
+    def __call__(self, v):
+        return _highpass(v, self.w)
+
+    def with_model(self, pole, order):
+        def f(v):
+            z = self(v)
+            for _ in range(order):
+                z = lfilter([1 - pole], [1, -pole], z, axis=-1)
+            return z
+        return f
 
 
 def _n_eff(res):
@@ -152,18 +204,27 @@ def _integrated_noise_filter(op, pv, poles, delays, noise_c=None):
         cost = lambda c: _costs(lfilter([1.0], [1.0, -c], du)[None, 50:],
                                 lfilter([1.0], [1.0, -c], dy)[50:], poles, delays)[0].min()
         noise_c = min((0.0, 0.5, 0.8, 0.9, 0.95, 0.98), key=cost)
-    c = float(noise_c)
-    return lambda v: lfilter([1.0, -1.0], [1.0, -c], v - v[..., :1], axis=-1)[..., 50:]
+    return _Prefilter([1.0, -1.0], [1.0, -float(noise_c)])
 
 
-def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd):
-    """Three-stage grid search of He's law and the linear block under prefilter pre."""
+#: Starts of the valve tried by the dense stage, in units of fS from the first OP.
+START_OFFSETS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+
+
+def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, starts):
+    """Grid search of He's law, the valve's start and the linear block under prefilter
+    pre: coarse, fine and local grids, then a dense friction grid."""
     yf = pre(pv)
 
-    def search(FS, FD, P, D):
-        c, k = _costs(pre(he_positions(op, FS, FD)), yf, P, D)
+    def search(FS, FD, T, P, D, chunk=2000):
+        """Best of every (fS, fD, start) row and linear block; the cost of each row."""
+        T = np.broadcast_to(T, FS.shape)
+        cs, ks = zip(*(_costs(pre(he_positions(op, FS[s], FD[s], op[0] + T[s] * FS[s])),
+                              yf, P, D)
+                       for s in (slice(i, i + chunk) for i in range(0, len(FS), chunk))))
+        c, k = np.concatenate(cs), np.concatenate(ks)
         g, o, i, j = np.unravel_index(np.argmin(c), c.shape)
-        return (c[g, o, i, j], FS[g], FD[g], o, P[i], D[j], k[g, o, i, j]), \
+        return (c[g, o, i, j], FS[g], FD[g], T[g], o, P[i], D[j], k[g, o, i, j]), \
             c.reshape(len(FS), -1).min(axis=1)
 
     def pairs(fs_values, fractions):
@@ -173,42 +234,85 @@ def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd):
         i = np.searchsorted(grid, v)
         return grid[max(i - n, 0):i + n + 1]
 
+    def around(fs, fd, h, n):
+        F, D = np.meshgrid(fs + h * np.arange(-n, n + 1), fd + h * np.arange(-n, n + 1),
+                           indexing="ij")
+        keep = (D >= 0) & (D <= F) & (F > 0)
+        return F[keep], D[keep]
+
     # 1: coarse friction grid, the whole linear-model grid
     fs_c = np.linspace(0.0, fs_max, n_fs)[1:]
     FS, FD = pairs(fs_c, np.linspace(0.0, 1.0, n_fd))
-    best, per = search(FS, FD, poles, delays)
+    best, per = search(FS, FD, 0.0, poles, delays)
     # the linear model is the reference, not a candidate: with OP = u it also fits
     # the controller's reaction to PV noise (closed loop), which a stuck valve hides
-    j_lin = search(np.zeros(1), np.zeros(1), poles, delays)[0][0]
+    j_lin = search(np.zeros(1), np.zeros(1), 0.0, poles, delays)[0][0]
     # 2: fine friction grid (the cost is rugged in fS: slip instants move in steps),
     # linear block near the coarse optimum
     fs_f = np.linspace(0.0, fs_max, 3 * n_fs)[1:]
     F1, F2 = pairs(fs_f, np.linspace(0.0, 1.0, 2 * n_fd - 1))
-    best2, per2 = search(F1, F2, near(poles, best[4], 2), near(delays, best[5], 3))
+    best2, per2 = search(F1, F2, 0.0, near(poles, best[5], 2), near(delays, best[6], 3))
     # 3: local refinement around the fine optimum
-    h = fs_f[0]
-    F3, F4 = np.meshgrid(best2[1] + np.linspace(-h, h, 7), best2[2] + np.linspace(-h, h, 7),
-                         indexing="ij")
-    keep = (F4 >= 0) & (F4 <= F3)
-    best3, per3 = search(F3[keep], F4[keep], near(poles, best2[4], 1),
-                         near(delays, best2[5], 2))
-    top = min((best, best2, best3), key=lambda b: b[0])
-    _, fs, fd, o, pole, d, gain = top
+    F3, F4 = around(best2[1], best2[2], fs_f[0] / 3, 3)
+    best3, per3 = search(F3, F4, 0.0, near(poles, best2[5], 1), near(delays, best2[6], 2))
+    rows = [best, best2, best3]
+    grid = [(FS, FD, per), (F1, F2, per2), (F3, F4, per3)]
+    # 4: the true friction's minimum is about as wide as the change of OP in one
+    # sample (a slip one sample off leaves two residual spikes), too narrow for the
+    # grids above, whose wide basins are those of a dead band (fS = fD), and it
+    # exists only for the valve's true start: an even grid over the (fS, fD)
+    # triangle and the starts with the linear block held, then a local grid
+    # around each of its n_top best points
+    if n_dense:
+        top = min(rows, key=lambda b: b[0])
+        _, _, _, _, o, pole, d, _ = top
+        held = pre.with_model(pole, o + 1)
+        D1 = near(delays, d, 1)
+        win = _windows(yf, D1, len(yf))
+
+        def costs_held(FS, FD, T, chunk=2000):
+            return np.concatenate([_ls(held(he_positions(op, FS[s], FD[s],
+                                                          op[0] + T[s] * FS[s])), win)[0]
+                                   .min(axis=1)
+                                   for s in (slice(i, i + chunk)
+                                             for i in range(0, len(FS), chunk))])
+
+        h = fs_max / n_dense
+        n_fd_d = np.arange(2, n_dense + 2)
+        F5 = np.repeat(h * np.arange(1, n_dense + 1), n_fd_d)
+        F6 = np.concatenate([h * np.arange(m) for m in n_fd_d])
+        F5, F6, T5 = (np.repeat(F5, len(starts)), np.repeat(F6, len(starts)),
+                      np.tile(starts, len(F5)))
+        c5 = costs_held(F5, F6, T5)
+        cand = [around(F5[i], F6[i], h / 4, 4) + (T5[i],) for i in np.argsort(c5)[:n_top]]
+        F7, F8 = (np.concatenate(v) for v in list(zip(*cand))[:2])
+        T7 = np.concatenate([np.full(len(f), t) for f, _, t in cand])
+        c7 = costs_held(F7, F8, T7)
+        # the few best, on the cost the other stages use
+        b = np.argsort(c7)[:n_top]
+        best7, per7 = search(F7[b], F8[b], T7[b], np.array([pole]), D1)
+        rows.append(best7)
+        grid.append((F7[b], F8[b], per7))
+    top = min(rows, key=lambda b: b[0])
+    _, fs, fd, t0, o, pole, d, gain = top
+    x0 = op[0] + t0 * fs
     # prefiltered residual of the best model: its noise level and correlation
-    x = he_positions(op, [fs], [fd])[0]
+    x = he_positions(op, [fs], [fd], x0)[0]
     dmax = delays[-1]
     z = pre(x[None])[0]
     for _ in range(o + 1):
         z = lfilter([1 - pole], [1, -pole], z)
     zs, ys = z[dmax - d:len(z) - d], yf[dmax:]
     zs, ys = zs - zs.mean(), ys - ys.mean()
-    return {"best": top, "j_lin": j_lin, "per": np.r_[per, per2, per3],
-            "fs": np.r_[FS, F1, F3[keep]], "fd": np.r_[FD, F2, F4[keep]],
+    allfs, allfd, allper = (np.concatenate(v) for v in zip(*grid))
+    return {"best": top, "x0": float(x0), "j_lin": j_lin, "per": allper,
+            "fs": allfs, "fd": allfd,
             "residual": ys - gain * zs, "ys": ys}
 
 
 def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
-                    fs_max=None, n_fs=16, n_fd=6, prefilter="difference", noise_c=None):
+                    fs_max=None, n_fs=16, n_fd=6, n_dense=40, n_top=20,
+                    starts=START_OFFSETS, prefilter="difference", noise_c=None):
     """Identify He's law and a linear model from OP to PV.
 
     Parameters
@@ -225,6 +329,16 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
         Largest static friction tried (default the 2-98 % range of OP).
     n_fs, n_fd : int
         Coarse grid sizes; fD is tried at fractions 0..1 of fS.
+    n_dense : int, default 40
+        The dense stage's grid: fS in steps of fs_max / n_dense, fD from 0 to fS in
+        the same steps (0 skips the stage). The true minimum is about one sample's
+        change of OP wide; the coarse grids find the wide basin of a dead band.
+    n_top : int, default 20
+        Best points of the dense grid refined on a local grid of a quarter step.
+    starts : sequence of float, default START_OFFSETS
+        Valve positions before the first sample tried by the dense stage, as
+        OP[0] + s fS: the start decides the slip instants, often for the whole
+        record.
     prefilter : {"difference", "highpass"}, default "difference"
         Noise model: integrated noise, L = (1 - q^-1) / (1 - c q^-1) applied to PV
         and to the simulated output (prediction error); or white noise after a
@@ -257,14 +371,15 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     fs_max = float(span if fs_max is None else fs_max)
     if prefilter == "highpass":
         w = int(window or max(N // 8, 21)) | 1
-        pre = lambda v: _highpass(v, w)
+        pre = _Highpass(w)
     elif prefilter == "difference":
         pre = _integrated_noise_filter(op, pv, poles, delays, noise_c)
     else:
         raise ValueError(f"prefilter must be 'difference' or 'highpass' "
                          f"(got {prefilter!r})")
-    result = _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd)
-    j_best, fs, fd, o, pole, d, gain = result["best"]
+    result = _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top,
+                       np.asarray(starts, float))
+    j_best, fs, fd, _, o, pole, d, gain = result["best"]
     j_lin, allfs, allfd, per_point = (result[k] for k in ("j_lin", "fs", "fd", "per"))
     res, ys = result["residual"], result["ys"]
     n_eff = _n_eff(res)
@@ -278,4 +393,5 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
         gain=float(gain), pole=float(pole), order=int(o + 1), delay=int(d),
         fit=float(1 - np.sqrt(j_best / scale)),
         linear_fit=float(1 - np.sqrt(j_lin / scale)),
-        improvement=improvement, evidence=float(n_eff * np.log(max(improvement, 1.0))))
+        improvement=improvement, evidence=float(n_eff * np.log(max(improvement, 1.0))),
+        x0=result["x0"])

@@ -20,8 +20,8 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -3.233, "evidence": 3.329, "improvement": 0.753, "horch": 1.595,
-           "curve_fit": 1.641, "regular": 1.207}
+WEIGHTS = {"bias": -3.68, "evidence": 3.622, "improvement": -0.999, "horch": 1.799,
+           "curve_fit": 2.333, "regular": 1.402}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
