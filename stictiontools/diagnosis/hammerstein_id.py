@@ -43,6 +43,9 @@ class HammersteinFit:
     x0 : float
         Valve position before the first sample (``he_positions(op, [fs], [fd], x0)``
         is the fitted valve).
+    noise_c : float
+        The c of the integrated-noise model the fit was made under (NaN for the
+        high-pass prefilter).
     """
 
     fs: float
@@ -58,6 +61,7 @@ class HammersteinFit:
     improvement: float
     evidence: float
     x0: float = np.nan
+    noise_c: float = np.nan
 
 
 def he_positions(op, fs, fd, x0=None):
@@ -115,24 +119,35 @@ def _poles(n_samples_max):
 
 
 def _windows(yf, delays, N):
-    """Column j holds the centred output (or ones) where the window of delay d_j
-    lies in a length-N input: every sum over a window is one matrix product."""
+    """Column j holds the centred output where the window of delay d_j lies in a
+    length-N input (every cross-product over a window is one matrix product); the
+    windows' bounds serve the sums of the input and of its square (prefix sums)."""
     dmax = int(max(delays))
     ys = yf[dmax:] - yf[dmax:].mean()
     Y = np.zeros((N, len(delays)))
-    ones = np.zeros_like(Y)
     for j, d in enumerate(delays):
         Y[dmax - d:N - d, j] = ys
-        ones[dmax - d:N - d, j] = 1.0
-    return Y, ones, ys @ ys, N - dmax
+    start = dmax - np.asarray(delays)
+    return Y, start, start + (N - dmax), ys @ ys, N - dmax
+
+
+def _window_sums(v, start, stop):
+    """Sums of the rows of v over [start_j, stop_j): the whole row less its head and
+    tail, which are at most a few dozen samples."""
+    head = np.zeros((len(v), start.max() + 1))
+    np.cumsum(v[:, :start.max()], axis=1, out=head[:, 1:])
+    n = v.shape[1]
+    tail = np.zeros((len(v), n - stop.min() + 1))
+    np.cumsum(v[:, stop.min():][:, ::-1], axis=1, out=tail[:, 1:])
+    return v.sum(axis=1)[:, None] - head[:, start] - tail[:, n - stop]
 
 
 def _ls(z, windows):
     """Costs and gains (G, D) of the least-squares fit of gain and bias."""
-    Y, ones, yy, n = windows
+    Y, start, stop, yy, n = windows
     zy = z @ Y                             # ys has zero mean: no centring term
-    s1 = z @ ones
-    zz = (z * z) @ ones - s1 * s1 / n
+    s1 = _window_sums(z, start, stop)
+    zz = _window_sums(z * z, start, stop) - s1 * s1 / n
     ok = zz > 1e-12 * (1.0 + np.abs(s1))
     k = np.where(ok, zy / np.where(ok, zz, 1.0), 0.0)
     return (yy - k * zy) / n, k
@@ -160,8 +175,8 @@ class _Prefilter:
     """v -> L(q) (v - v_0) with L = b / a, its first `cut` samples (the transient)
     dropped; ``with_model`` is L times the linear block, in one pass."""
 
-    def __init__(self, b, a, cut=50):
-        self.b, self.a, self.cut = np.asarray(b, float), np.asarray(a, float), cut
+    def __init__(self, b, a, cut=50, c=np.nan):
+        self.b, self.a, self.cut, self.c = np.asarray(b, float), np.asarray(a, float), cut, c
 
     def __call__(self, v):
         return lfilter(self.b, self.a, v - v[..., :1], axis=-1)[..., self.cut:]
@@ -196,25 +211,24 @@ def _n_eff(res):
     return len(r) * (1 - rho) / (1 + rho)
 
 
-def _integrated_noise_filter(op, pv, poles, delays, noise_c=None):
-    """L = (1 - q^-1) / (1 - c q^-1), the inverse of an integrated-noise model; c from
-    the best linear fit (monic L: the costs compare across c)."""
-    if noise_c is None:
-        dy, du = np.r_[0.0, np.diff(pv)], np.r_[0.0, np.diff(op)]
-        cost = lambda c: _costs(lfilter([1.0], [1.0, -c], du)[None, 50:],
-                                lfilter([1.0], [1.0, -c], dy)[50:], poles, delays)[0].min()
-        noise_c = min((0.0, 0.5, 0.8, 0.9, 0.95, 0.98), key=cost)
-    return _Prefilter([1.0, -1.0], [1.0, -float(noise_c)])
+#: The c of the integrated-noise models L = (1 - q^-1) / (1 - c q^-1) tried (L is
+#: monic, so the costs compare across c).
+NOISE_C = (0.0, 0.5, 0.8, 0.9, 0.95, 0.98)
 
 
 #: Starts of the valve tried by the dense stage, in units of fS from the first OP.
 START_OFFSETS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
 
-def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, starts):
-    """Grid search of He's law, the valve's start and the linear block under prefilter
-    pre: coarse, fine and local grids, then a dense friction grid."""
-    yf = pre(pv)
+def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, starts):
+    """Grid search of He's law, the valve's start and the linear block: coarse grid
+    under every prefilter of pres (noise models), then fine and local grids and a
+    dense friction grid under the one whose coarse Hammerstein fit is best."""
+
+    def pick(c, k, FS, FD, T, P, D):
+        g, o, i, j = np.unravel_index(np.argmin(c), c.shape)
+        return (c[g, o, i, j], FS[g], FD[g], T[g], o, P[i], D[j], k[g, o, i, j]), \
+            c.reshape(len(FS), -1).min(axis=1)
 
     def search(FS, FD, T, P, D, chunk=2000):
         """Best of every (fS, fD, start) row and linear block; the cost of each row."""
@@ -222,10 +236,7 @@ def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, st
         cs, ks = zip(*(_costs(pre(he_positions(op, FS[s], FD[s], op[0] + T[s] * FS[s])),
                               yf, P, D)
                        for s in (slice(i, i + chunk) for i in range(0, len(FS), chunk))))
-        c, k = np.concatenate(cs), np.concatenate(ks)
-        g, o, i, j = np.unravel_index(np.argmin(c), c.shape)
-        return (c[g, o, i, j], FS[g], FD[g], T[g], o, P[i], D[j], k[g, o, i, j]), \
-            c.reshape(len(FS), -1).min(axis=1)
+        return pick(np.concatenate(cs), np.concatenate(ks), FS, FD, T, P, D)
 
     def pairs(fs_values, fractions):
         return np.repeat(fs_values, len(fractions)), np.outer(fs_values, fractions).ravel()
@@ -240,13 +251,19 @@ def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, st
         keep = (D >= 0) & (D <= F) & (F > 0)
         return F[keep], D[keep]
 
-    # 1: coarse friction grid, the whole linear-model grid
+    # 1: coarse friction grid, the whole linear-model grid, every noise model; the
+    # linear model (fS = fD = 0, the valve is OP) is the reference, not a candidate:
+    # with OP = u it also fits the controller's reaction to PV noise (closed loop),
+    # which a stuck valve hides. Each model gets its own best noise model.
     fs_c = np.linspace(0.0, fs_max, n_fs)[1:]
     FS, FD = pairs(fs_c, np.linspace(0.0, 1.0, n_fd))
-    best, per = search(FS, FD, 0.0, poles, delays)
-    # the linear model is the reference, not a candidate: with OP = u it also fits
-    # the controller's reaction to PV noise (closed loop), which a stuck valve hides
-    j_lin = search(np.zeros(1), np.zeros(1), 0.0, poles, delays)[0][0]
+    X = he_positions(op, FS, FD)
+    # every other pole is enough to rank the noise models
+    pre = min(pres, key=lambda p: _costs(p(X), p(pv), poles[::2], delays)[0].min())
+    j_lin = min(_costs(p(op[None]), p(pv), poles, delays)[0].min() for p in pres)
+    yf = pre(pv)
+    best, per = pick(*_costs(pre(X), yf, poles, delays), FS, FD, np.zeros(len(FS)), poles,
+                     delays)
     # 2: fine friction grid (the cost is rugged in fS: slip instants move in steps),
     # linear block near the coarse optimum
     fs_f = np.linspace(0.0, fs_max, 3 * n_fs)[1:]
@@ -305,7 +322,7 @@ def _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, st
     zs, ys = z[dmax - d:len(z) - d], yf[dmax:]
     zs, ys = zs - zs.mean(), ys - ys.mean()
     allfs, allfd, allper = (np.concatenate(v) for v in zip(*grid))
-    return {"best": top, "x0": float(x0), "j_lin": j_lin, "per": allper,
+    return {"best": top, "x0": float(x0), "noise_c": getattr(pre, "c", np.nan), "j_lin": j_lin, "per": allper,
             "fs": allfs, "fd": allfd,
             "residual": ys - gain * zs, "ys": ys}
 
@@ -344,8 +361,9 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
         and to the simulated output (prediction error); or white noise after a
         moving-average high-pass of `window` samples.
     noise_c : float, optional
-        The c of the integrated-noise model (default: the best of a grid for the
-        linear model).
+        The c of the integrated-noise model. Default: every c of ``NOISE_C`` on the
+        coarse grid, the search goes on with the one whose Hammerstein fit is best;
+        the linear reference takes its own best c.
 
     Returns
     -------
@@ -370,14 +388,14 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     span = np.subtract(*np.percentile(op, [98, 2]))
     fs_max = float(span if fs_max is None else fs_max)
     if prefilter == "highpass":
-        w = int(window or max(N // 8, 21)) | 1
-        pre = _Highpass(w)
+        pres = [_Highpass(int(window or max(N // 8, 21)) | 1)]
     elif prefilter == "difference":
-        pre = _integrated_noise_filter(op, pv, poles, delays, noise_c)
+        pres = [_Prefilter([1.0, -1.0], [1.0, -float(c)], c=float(c))
+                for c in (NOISE_C if noise_c is None else [noise_c])]
     else:
         raise ValueError(f"prefilter must be 'difference' or 'highpass' "
                          f"(got {prefilter!r})")
-    result = _identify(op, pv, pre, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top,
+    result = _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top,
                        np.asarray(starts, float))
     j_best, fs, fd, _, o, pole, d, gain = result["best"]
     j_lin, allfs, allfd, per_point = (result[k] for k in ("j_lin", "fs", "fd", "per"))
@@ -394,4 +412,4 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
         fit=float(1 - np.sqrt(j_best / scale)),
         linear_fit=float(1 - np.sqrt(j_lin / scale)),
         improvement=improvement, evidence=float(n_eff * np.log(max(improvement, 1.0))),
-        x0=result["x0"])
+        x0=result["x0"], noise_c=result["noise_c"])

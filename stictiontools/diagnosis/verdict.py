@@ -20,8 +20,8 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -3.68, "evidence": 3.622, "improvement": -0.999, "horch": 1.799,
-           "curve_fit": 2.333, "regular": 1.402}
+WEIGHTS = {"bias": -3.751, "evidence": 0.524, "improvement": -1.356, "horch": 1.853,
+           "curve_fit": 1.138, "regular": 1.364, "friction_share": 4.155}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
@@ -112,9 +112,11 @@ def features(rec):
     Returns
     -------
     feats : dict
-        ``evidence`` (tanh-compressed Hammerstein evidence), ``improvement`` (log),
-        ``horch``, ``curve_fit``, ``regular`` (1 if oscillating), ``regularity``,
-        ``period``.
+        ``evidence`` (log(1 + Hammerstein evidence)), ``improvement`` (log),
+        ``horch``, ``curve_fit``, ``regular`` (1 if oscillating),
+        ``friction_share`` (fitted fS over the 2-98 % range of OP, at most 1: a
+        limit cycle of stiction moves OP by about fS, a valve law fitted to other
+        small nonlinearities has a tiny fS), ``regularity``, ``period``.
     fit : HammersteinFit
     osc : Oscillation
     q : int
@@ -122,13 +124,15 @@ def features(rec):
     """
     op, pv, sp, q, osc = _prepare(rec)
     fit = fit_hammerstein(op, pv)
+    span = float(np.subtract(*np.percentile(op, [98, 2])))
     period = osc.period if np.isfinite(osc.period) else np.nan
     feats = {
-        "evidence": float(np.tanh(fit.evidence / 50.0)),
+        "evidence": float(np.log1p(fit.evidence)),
         "improvement": float(np.log(fit.improvement)),
         "horch": horch_index(op, pv, period),
         "curve_fit": curve_fit_index(op, pv, period),
         "regular": float(osc.oscillating),
+        "friction_share": float(min(fit.fs / span, 1.0)) if span > 0 else 0.0,
         "regularity": float(osc.regularity),
         "period": float(period * q) if np.isfinite(period) else None,
     }
