@@ -307,7 +307,7 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
         c7 = costs_held(F7, F8, T7)
         # the few best, on the cost the other stages use
         b = np.argsort(c7)[:n_top]
-        best7, per7 = search(F7[b], F8[b], T7[b], np.array([pole]), D1)
+        best7, per7 = search(F7[b], F8[b], T7[b], near(poles, pole, 1), near(delays, d, 2))
         rows.append(best7)
         grid.append((F7[b], F8[b], per7))
     top = min(rows, key=lambda b: b[0])

@@ -20,8 +20,8 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -3.751, "evidence": 0.524, "improvement": -1.356, "horch": 1.853,
-           "curve_fit": 1.138, "regular": 1.364, "friction_share": 4.155}
+WEIGHTS = {"bias": -3.712, "evidence": 0.489, "improvement": -1.358, "horch": 1.837,
+           "curve_fit": 0.984, "regular": 1.382, "friction_share": 4.965}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
@@ -84,14 +84,16 @@ class Diagnosis:
 
 
 def _prepare(rec):
-    """Decimate (block means) so that one oscillation period spans <= ~300 samples,
-    then keep at most MAX_SAMPLES; returns op, pv, sp, factor, oscillation."""
+    """Decimate (block means) a long record with a long period, then keep at most
+    MAX_SAMPLES; returns op, pv, sp, factor, oscillation."""
     osc = detect_oscillation(rec.error)
     q = 1
-    # He's law acts on the raw OP: block means distort it, so decimate only periods
-    # too long for the delay and pole grids
-    if osc.period > 400:
-        q = int(osc.period // 150)
+    # He's law acts on the raw OP: block means distort it (of the 6 sticky loops of
+    # seed 7 with a period over 400 samples, decimated 4 got their friction within
+    # the tolerance, undecimated 5), so decimate only a record longer than the
+    # analysis window whose period is long, no more than it takes to fit it there
+    if rec.n > MAX_SAMPLES and osc.period > 400:
+        q = max(1, min(int(osc.period // 150), -(-rec.n // MAX_SAMPLES)))
     n = rec.n // q
     block = lambda v: v[:n * q].reshape(n, q).mean(axis=1)
     op, pv, sp = (block(v) for v in (rec.op, rec.pv, rec.sp))
