@@ -105,11 +105,40 @@ def test_the_valve_start_is_identified(tau, theta, fs, fd, seed):
     assert within(fit, fs, fd) and abs(fit.x0 - rec.op[0]) > 2.0
 
 
+@pytest.mark.parametrize("tau, theta, fs, fd, snr, detune, seed", [
+    (47.0, 13.0, 3.0, 2.2, 15.0, 0.8, 3), (74.0, 11.0, 3.4, 1.6, 19.0, 0.6, 2)])
+def test_each_model_gets_its_own_noise_model(tau, theta, fs, fd, snr, detune, seed):
+    # under c = 0.5, the linear model's best noise model here, the closed loop lets
+    # the linear model explain as much as any valve law: no friction is found
+    rec = simulate_loop(tau, theta, fs, fd, snr=snr, detune=detune, seed=seed)
+    assert fit_hammerstein(rec.op, rec.pv, noise_c=0.5).fs < 0.5
+    fit = fit_hammerstein(rec.op, rec.pv)
+    assert within(fit, fs, fd) and fit.noise_c == 0.8
+
+
+@pytest.mark.parametrize("n, q", [(3000, 1), (12000, 3)])
+def test_only_long_records_with_long_periods_are_decimated(n, q):
+    t = np.arange(n)
+    square = np.sign(np.sin(2 * np.pi * t / 600))      # period 600 samples
+    op = 50 + np.cumsum(square) / 30
+    rec = LoopRecord("slow", pv=50 + square + 0.01 * np.sin(t), op=op, sp=np.full(n, 50.0),
+                     ts=1.0)
+    assert diagnose(rec).decimation == q
+
+
 def test_sticky_loop_is_flagged_and_its_friction_recovered(sticky):
     d = diagnose(sticky)
     assert d.stiction is True and d.oscillating
     assert within(d, 6.0, 3.0)
     assert 0 <= d.score <= 1 and d.fs_std >= 0
+
+
+def test_friction_share_separates_a_sticky_limit_cycle_from_a_healthy_loop(sticky,
+                                                                            healthy):
+    # the limit cycle moves OP by about fS; the valve law fitted to a healthy loop
+    # takes the smallest fS of the grids
+    assert diagnose(sticky).indices["friction_share"] > 0.3
+    assert diagnose(healthy).indices["friction_share"] < 0.1
 
 
 def test_healthy_loop_is_not_flagged_and_gets_zero_friction(healthy):
