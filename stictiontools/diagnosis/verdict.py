@@ -77,7 +77,9 @@ class Diagnosis:
         d = {k: getattr(self, k) for k in ("loop", "oscillating", "stiction", "score",
                                            "fs", "fd", "fs_std", "fd_std", "fit")}
         d["indices"] = dict(self.indices)
-        d["model"] = asdict(self.model)
+        # strict JSON has no NaN (the noise c of a high-pass fit)
+        d["model"] = {k: None if isinstance(v, float) and not np.isfinite(v) else v
+                      for k, v in asdict(self.model).items()}
         d["ts"] = self.ts
         d["decimation"] = self.decimation
         return d
