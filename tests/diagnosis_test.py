@@ -130,7 +130,10 @@ def test_sticky_loop_is_flagged_and_its_friction_recovered(sticky):
     d = diagnose(sticky)
     assert d.stiction is True and d.oscillating
     assert within(d, 6.0, 3.0)
-    assert 0 <= d.score <= 1 and d.fs_std >= 0
+    assert 0 <= d.score <= 1
+    # one std, calibrated on simulated loops: the error is of its order
+    assert abs(d.fs - 6.0) <= 2 * d.fs_std and abs(d.fd - 3.0) <= 2 * d.fd_std
+    assert d.fs_std < 0.5
 
 
 def test_friction_share_separates_a_sticky_limit_cycle_from_a_healthy_loop(sticky,

@@ -24,8 +24,8 @@ class HammersteinFit:
     fs, fd : float
         Static and dynamic friction of He's law (M = 1), in OP units.
     fs_std, fd_std : float
-        Their uncertainty: the spread of the parameters whose cost lies within the
-        noise level of the optimum.
+        Their uncertainty, one standard deviation: the spread of the parameters whose
+        cost lies within ``UNCERTAINTY_LEVEL / n_eff`` of the optimum.
     gain, pole, order, delay : float, float, int, int
         The linear block K (1 - a)^order / (1 - a q^-1)^order q^-delay (delay in
         samples of the record).
@@ -210,6 +210,13 @@ def _n_eff(res):
     rho = min(max(rho, 0.0), 0.98)
     return len(r) * (1 - rho) / (1 + rho)
 
+
+#: The uncertainty of fS, fD is the spread of the grid points whose cost is within
+#: UNCERTAINTY_LEVEL / n_eff of the optimum. A likelihood-ratio level (2) understates
+#: the error (the minimum is needle-sharp and the noise model not the true one): on
+#: the sticky simulated loops of seed 7 it held 21 % of the errors of fS within one
+#: std; 20 holds 72 % of fS and 67 % of fD, about what one std should.
+UNCERTAINTY_LEVEL = 20.0
 
 #: The c of the integrated-noise models L = (1 - q^-1) / (1 - c q^-1) tried (L is
 #: monic, so the costs compare across c).
@@ -402,7 +409,7 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     res, ys = result["residual"], result["ys"]
     n_eff = _n_eff(res)
     g = int(np.argmin(np.abs(allfs - fs) + np.abs(allfd - fd)))
-    near_opt = per_point <= j_best * (1.0 + 2.0 / max(n_eff, 1.0))
+    near_opt = per_point <= j_best * (1.0 + UNCERTAINTY_LEVEL / max(n_eff, 1.0))
     spread = lambda v: float(np.sqrt(np.mean((v[near_opt] - v[g]) ** 2)))
     scale = float(ys @ ys / len(ys)) or 1.0
     improvement = float(j_lin / j_best) if j_best > 0 else 1.0
