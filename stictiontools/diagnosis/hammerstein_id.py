@@ -176,7 +176,8 @@ class _Prefilter:
     dropped; ``with_model`` is L times the linear block, in one pass."""
 
     def __init__(self, b, a, cut=50, c=np.nan):
-        self.b, self.a, self.cut, self.c = np.asarray(b, float), np.asarray(a, float), cut, c
+        self.b, self.a, self.cut = np.asarray(b, float), np.asarray(a, float), cut
+        self.c = c                         # the noise model's c, if it is one
 
     def __call__(self, v):
         return lfilter(self.b, self.a, v - v[..., :1], axis=-1)[..., self.cut:]
@@ -188,6 +189,8 @@ class _Prefilter:
 
 class _Highpass:
     """v minus its centred moving average over w samples (w odd), edges cut."""
+
+    c = np.nan                             # not an integrated-noise model
 
     def __init__(self, w):
         self.w = w
@@ -237,12 +240,16 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
         return (c[g, o, i, j], FS[g], FD[g], T[g], o, P[i], D[j], k[g, o, i, j]), \
             c.reshape(len(FS), -1).min(axis=1)
 
-    def search(FS, FD, T, P, D, chunk=2000):
+    def valves(FS, FD, T):
+        """Valve positions of every (fS, fD, start) row, 2000 rows at a time."""
+        for i in range(0, len(FS), 2000):
+            s = slice(i, i + 2000)
+            yield he_positions(op, FS[s], FD[s], op[0] + T[s] * FS[s])
+
+    def search(FS, FD, T, P, D):
         """Best of every (fS, fD, start) row and linear block; the cost of each row."""
         T = np.broadcast_to(T, FS.shape)
-        cs, ks = zip(*(_costs(pre(he_positions(op, FS[s], FD[s], op[0] + T[s] * FS[s])),
-                              yf, P, D)
-                       for s in (slice(i, i + chunk) for i in range(0, len(FS), chunk))))
+        cs, ks = zip(*(_costs(pre(x), yf, P, D) for x in valves(FS, FD, T)))
         return pick(np.concatenate(cs), np.concatenate(ks), FS, FD, T, P, D)
 
     def pairs(fs_values, fractions):
@@ -294,12 +301,9 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
         D1 = near(delays, d, 1)
         win = _windows(yf, D1, len(yf))
 
-        def costs_held(FS, FD, T, chunk=2000):
-            return np.concatenate([_ls(held(he_positions(op, FS[s], FD[s],
-                                                          op[0] + T[s] * FS[s])), win)[0]
-                                   .min(axis=1)
-                                   for s in (slice(i, i + chunk)
-                                             for i in range(0, len(FS), chunk))])
+        def costs_held(FS, FD, T):
+            return np.concatenate([_ls(held(x), win)[0].min(axis=1)
+                                   for x in valves(FS, FD, T)])
 
         h = fs_max / n_dense
         n_fd_d = np.arange(2, n_dense + 2)
@@ -329,9 +333,8 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
     zs, ys = z[dmax - d:len(z) - d], yf[dmax:]
     zs, ys = zs - zs.mean(), ys - ys.mean()
     allfs, allfd, allper = (np.concatenate(v) for v in zip(*grid))
-    return {"best": top, "x0": float(x0), "noise_c": getattr(pre, "c", np.nan), "j_lin": j_lin, "per": allper,
-            "fs": allfs, "fd": allfd,
-            "residual": ys - gain * zs, "ys": ys}
+    return {"best": top, "x0": float(x0), "noise_c": pre.c, "j_lin": j_lin, "per": allper,
+            "fs": allfs, "fd": allfd, "residual": ys - gain * zs, "ys": ys}
 
 
 def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
