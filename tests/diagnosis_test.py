@@ -35,6 +35,16 @@ def healthy():
     return simulate_loop(40.0, 4.0, fs=0.0, fd=0.0, snr=20.0, seed=3)
 
 
+@pytest.fixture(scope="module")
+def sticky_diagnosis(sticky):
+    return diagnose(sticky)
+
+
+@pytest.fixture(scope="module")
+def healthy_diagnosis(healthy):
+    return diagnose(healthy)
+
+
 # ---- valve law used by the identification ---------------------------------------
 @pytest.mark.parametrize("fs, fd", [(0.0, 0.0), (3.0, 0.0), (4.0, 2.5), (2.0, 2.0)])
 @pytest.mark.parametrize("start", [0.0, -1.0, 0.6])
@@ -126,8 +136,8 @@ def test_only_long_records_with_long_periods_are_decimated(n, q):
     assert diagnose(rec).decimation == q
 
 
-def test_sticky_loop_is_flagged_and_its_friction_recovered(sticky):
-    d = diagnose(sticky)
+def test_sticky_loop_is_flagged_and_its_friction_recovered(sticky_diagnosis):
+    d = sticky_diagnosis
     assert d.stiction is True and d.oscillating
     assert within(d, 6.0, 3.0)
     assert 0 <= d.score <= 1
@@ -136,23 +146,23 @@ def test_sticky_loop_is_flagged_and_its_friction_recovered(sticky):
     assert d.fs_std < 0.5
 
 
-def test_friction_share_separates_a_sticky_limit_cycle_from_a_healthy_loop(sticky,
-                                                                            healthy):
+def test_friction_share_separates_a_sticky_limit_cycle_from_a_healthy_loop(
+        sticky_diagnosis, healthy_diagnosis):
     # the limit cycle moves OP by about fS; the valve law fitted to a healthy loop
     # takes the smallest fS of the grids
-    assert diagnose(sticky).indices["friction_share"] > 0.3
-    assert diagnose(healthy).indices["friction_share"] < 0.1
+    assert sticky_diagnosis.indices["friction_share"] > 0.3
+    assert healthy_diagnosis.indices["friction_share"] < 0.1
 
 
-def test_healthy_loop_is_not_flagged_and_gets_zero_friction(healthy):
-    d = diagnose(healthy)
+def test_healthy_loop_is_not_flagged_and_gets_zero_friction(healthy_diagnosis):
+    d = healthy_diagnosis
     assert d.stiction is False and d.fs == 0.0 and d.fd == 0.0
     law = HeStiction.from_diagnosis(d)
     assert bool(law.healthy.item())
 
 
-def test_from_diagnosis_feeds_the_estimate_to_a_valve_law(sticky):
-    d = diagnose(sticky)
+def test_from_diagnosis_feeds_the_estimate_to_a_valve_law(sticky_diagnosis):
+    d = sticky_diagnosis
     law = HeStiction.from_diagnosis(d)
     np.testing.assert_allclose([law.fs.item(), law.fd.item(), law.M.item()],
                                [d.fs, d.fd, 1.0])

@@ -122,19 +122,16 @@ def plot_diagnosis(record, result, path):
         PNG file to write.
     """
     import numpy as np
-    from scipy.signal import lfilter
 
     from ..plotting import figure, save
-    from .hammerstein_id import he_positions
+    from .hammerstein_id import _lag, he_positions
     from .verdict import _prepare
 
     op, pv, sp, q, _ = _prepare(record)    # the samples the model was fitted to
     n = len(op)
     m = result.model
     x = he_positions(op, [m.fs], [m.fd], m.x0)[0]
-    sim = x - x[0]
-    for _ in range(m.order):
-        sim = lfilter([1 - m.pole], [1, -m.pole], sim)
+    sim = _lag(x - x[0], m.pole, m.order)
     sim = np.r_[np.zeros(m.delay), sim[:n - m.delay]] * m.gain
     sim += np.mean(pv) - np.mean(sim)
     t = np.arange(n) * record.ts * q

@@ -104,12 +104,12 @@ def he_positions(op, fs, fd, x0=None):
     return out
 
 
-def _highpass(x, w):
-    """x minus its centred moving average over w samples (w odd), edges cut."""
-    h = w // 2
-    c = np.cumsum(np.pad(x, [(0, 0)] * (x.ndim - 1) + [(1, 0)]), axis=-1)
-    ma = (c[..., w:] - c[..., :-w]) / w
-    return x[..., h:h + ma.shape[-1]] - ma
+def _lag(z, pole, order):
+    """The linear block's dynamics without gain and delay: `order` unit-gain first-order
+    lags (1 - a) / (1 - a q^-1) along the last axis of z."""
+    for _ in range(order):
+        z = lfilter([1 - pole], [1, -pole], z, axis=-1)
+    return z
 
 
 def _poles(n_samples_max):
@@ -196,15 +196,13 @@ class _Highpass:
         self.w = w
 
     def __call__(self, v):
-        return _highpass(v, self.w)
+        w, h = self.w, self.w // 2
+        c = np.cumsum(np.pad(v, [(0, 0)] * (v.ndim - 1) + [(1, 0)]), axis=-1)
+        ma = (c[..., w:] - c[..., :-w]) / w
+        return v[..., h:h + ma.shape[-1]] - ma
 
     def with_model(self, pole, order):
-        def f(v):
-            z = self(v)
-            for _ in range(order):
-                z = lfilter([1 - pole], [1, -pole], z, axis=-1)
-            return z
-        return f
+        return lambda v: _lag(self(v), pole, order)
 
 
 def _n_eff(res):
@@ -327,9 +325,7 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
     # prefiltered residual of the best model: its noise level and correlation
     x = he_positions(op, [fs], [fd], x0)[0]
     dmax = delays[-1]
-    z = pre(x[None])[0]
-    for _ in range(o + 1):
-        z = lfilter([1 - pole], [1, -pole], z)
+    z = _lag(pre(x), pole, o + 1)
     zs, ys = z[dmax - d:len(z) - d], yf[dmax:]
     zs, ys = zs - zs.mean(), ys - ys.mean()
     allfs, allfd, allper = (np.concatenate(v) for v in zip(*grid))
