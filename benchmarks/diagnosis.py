@@ -8,7 +8,8 @@ of Stiction in Control Loops, Springer 2010) exported to CSV with a labels.csv
 (loop, sector, label). Pisa: SACAC repository records stiction-P-oilgas-DB-1..7
 (Bacci di Capaci 2018; Bauer et al., Ind. Eng. Chem. Res. 58 (2019) 11430). Neither
 ships with stictiontools; point --isdb and --pisa at your copies. Simulated loops are
-generated (random_loops, seed 11). The last line with --json is one JSON object.
+generated (random_loops, seed 11 unless --seed says otherwise: seed 7 trained the
+score's weights). The last line with --json is one JSON object.
 """
 import argparse
 import csv
@@ -42,6 +43,11 @@ def balanced(pred, truth):
     return float((tpr + tnr) / 2), float(tpr), float(tnr)
 
 
+def within(fs_hat, fd_hat, fs, fd):
+    """The issue's tolerance on the friction of a sticky loop."""
+    return abs(fs_hat - fs) <= max(0.5, 0.2 * fs) and abs(fd_hat - fd) <= max(0.5, 0.3 * fs)
+
+
 def confusion(pred, truth):
     out = {}
     for t_name, t in (("stiction", True), ("no stiction", False)):
@@ -57,6 +63,7 @@ def main(argv=None):
     ap.add_argument("--isdb", default=None, help="directory of ISDB CSV files + labels.csv")
     ap.add_argument("--pisa", default=None, help="directory of the Pisa records")
     ap.add_argument("--sim", type=int, default=100, help="simulated loops (default 100)")
+    ap.add_argument("--seed", type=int, default=11, help="seed of the simulated loops")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -89,17 +96,17 @@ def main(argv=None):
         print(f"Pisa: {sum(d.stiction is True for d, _, _ in res)}/{len(files)} stiction; "
               f"fS = {np.round(fs, 2).tolist()}, CV {cv}")
     if args.sim:
-        loops = random_loops(args.sim, seed=11)
+        loops = random_loops(args.sim, seed=args.seed)
         res = _run([r for r, _, _ in loops], args.jobs)
         truth = [fs > 0 for _, fs, _ in loops]
         pred = [d.stiction for d, _, _ in res]
         acc = float(np.mean([p is t for p, t in zip(pred, truth)]))
-        ok = [d.stiction is True and abs(d.fs - fs) <= max(0.5, 0.2 * fs)
-              and abs(d.fd - fd) <= max(0.5, 0.3 * fs)
+        ok = [d.stiction is True and within(d.fs, d.fd, fs, fd)
               for (d, _, _), (_, fs, fd) in zip(res, loops) if fs > 0]
         healthy_zero = [d.fs == 0.0 for (d, _, _), (_, fs, _) in zip(res, loops) if fs == 0]
         t3000 = [t for _, t, n in res]
-        report["sim"] = {"loops": len(loops), "detection_accuracy": acc,
+        report["sim"] = {"loops": len(loops), "seed": args.seed,
+                         "detection_accuracy": acc,
                          "quantified_within_tolerance": float(np.mean(ok)),
                          "healthy_fs_zero": float(np.mean(healthy_zero)),
                          "confusion": confusion(pred, truth),

@@ -48,3 +48,13 @@ def test_diagnosis_benchmark_on_simulated_loops(capsys):
     assert sim["loops"] == 4 and 0.0 <= sim["detection_accuracy"] <= 1.0
     assert sum(n for row in sim["confusion"].values() for n in row.values()) == 4
     assert sim["time_per_3000_samples_s"]["max"] > 0
+
+
+def test_diagnosis_search_counts_against_the_defaults(capsys):
+    load("diagnosis_search").main(["--seeds", "7", "--loops", "4", "--jobs", "1",
+                                   "--config", '{"n_dense": 0}', "--json"])
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    base, coarse = out["rows"]
+    assert base["config"] == {} and coarse["config"] == {"n_dense": 0}
+    assert base["loops"] == coarse["loops"] >= 1 and base["time_ratio"] == 1.0
+    assert 0 <= coarse["within"] <= coarse["loops"] and coarse["time_ratio"] > 0
