@@ -20,8 +20,8 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -3.712, "evidence": 0.489, "improvement": -1.358, "horch": 1.837,
-           "curve_fit": 0.984, "regular": 1.382, "friction_share": 4.965}
+WEIGHTS = {"bias": -5.417, "evidence": 0.665, "improvement": -2.662, "horch": 2.867,
+           "curve_fit": 2.293, "regular": 1.6, "friction_share": 6.802}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
