@@ -8,8 +8,8 @@ of Stiction in Control Loops, Springer 2010) exported to CSV with a labels.csv
 (loop, sector, label). Pisa: SACAC repository records stiction-P-oilgas-DB-1..7
 (Bacci di Capaci 2018; Bauer et al., Ind. Eng. Chem. Res. 58 (2019) 11430). Neither
 ships with stictiontools; point --isdb and --pisa at your copies. Simulated loops are
-generated (random_loops, seed 11 unless --seed says otherwise: seed 7 trained the
-score's weights). The last line with --json is one JSON object.
+generated (random_loops, seed 11 unless --seed says otherwise: seeds 7, 13 and 17
+trained the score's weights). The last line with --json is one JSON object.
 """
 import argparse
 import csv

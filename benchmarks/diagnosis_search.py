@@ -1,14 +1,14 @@
 """How often the Hammerstein search finds the friction of simulated sticky loops, for
 settings of ``fit_hammerstein`` against its defaults, over several seeds of loops.
 
-    python benchmarks/diagnosis_search.py [--seeds 7,13,17] [--config JSON]... [--json]
+    python benchmarks/diagnosis_search.py [--seeds 7,11,13,17] [--config JSON]... [--json]
 
 Counts the sticky loops whose fitted fS, fD lie within max(0.5, 0.2 fS),
-max(0.5, 0.3 fS) of the truth, whatever the verdict (the search alone), per seed and
-in all, and the fit time per loop (one BLAS thread per worker) as a ratio to the
-defaults, run in the same process. One seed of about 45 sticky loops moves by 2-3
-loops between settings that differ only in where the grids fall: judge a change on
-several seeds, and keep seed 11 (benchmarks/diagnosis.py) for reporting.
+max(0.5, 0.3 fS) of the truth, whatever the verdict (the search alone, which does not
+use the score's weights), per seed and in all, and the fit time per loop (one BLAS
+thread per worker) as a ratio to the defaults, run in the same process. One seed of
+about 45 sticky loops moves by up to 4 loops between settings that differ only in
+where the grids fall: judge a change on the four seeds together (186 sticky loops).
 Example: ``--config '{"n_dense": 60}' --config '{"starts": [-1, 0, 1]}'``.
 """
 import argparse
@@ -38,7 +38,7 @@ def _fit(rec, config):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="7,13,17", help="seeds of random_loops")
+    ap.add_argument("--seeds", default="7,11,13,17", help="seeds of random_loops")
     ap.add_argument("--loops", type=int, default=100, help="loops per seed (sticky or not)")
     ap.add_argument("--config", action="append", default=[],
                     help="JSON dict of fit_hammerstein keywords (repeatable)")
