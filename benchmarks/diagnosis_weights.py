@@ -31,11 +31,16 @@ def _feats(rec):
         return features(rec)[0]
 
 
+def score(w, X):
+    """The logistic score of weights w (bias first) on the feature rows X."""
+    return 1 / (1 + np.exp(-(w[0] + X @ w[1:])))
+
+
 def fit(X, y, lam=0.1):
     w_class = np.where(y == 1, 0.5 / y.mean(), 0.5 / (1 - y.mean()))
 
     def loss(w):
-        p = 1 / (1 + np.exp(-(w[0] + X @ w[1:])))
+        p = score(w, X)
         ll = y * np.log(p + 1e-12) + (1 - y) * np.log(1 - p + 1e-12)
         return -np.sum(w_class * ll) + lam * np.sum(w[1:] ** 2)
 
@@ -43,7 +48,7 @@ def fit(X, y, lam=0.1):
 
 
 def predict(w, X, band=UNDETERMINED_BAND):
-    p = 1 / (1 + np.exp(-(w[0] + X @ w[1:])))
+    p = score(w, X)
     return np.where(p > 0.5 + band, 1, np.where(p < 0.5 - band, 0, -1))
 
 
@@ -76,7 +81,7 @@ def main(argv=None):
     for seed in seeds:
         out = source == seed
         left_out[seed] = float(np.mean(predict(fit(X[~out], y[~out]), X[out]) == y[out]))
-    p = 1 / (1 + np.exp(-(w[0] + X @ w[1:])))
+    p = score(w, X)
     band = np.abs(p - 0.5) < UNDETERMINED_BAND
     out = {"weights": {"bias": round(float(w[0]), 3),
                        **{k: round(float(v), 3) for k, v in zip(KEYS, w[1:])}},
