@@ -117,13 +117,14 @@ def test_the_valve_start_is_identified(tau, theta, fs, fd, seed):
 
 @pytest.mark.parametrize("tau, theta, fs, fd, snr, detune, seed", [
     (47.0, 13.0, 3.0, 2.2, 15.0, 0.8, 3), (74.0, 11.0, 3.4, 1.6, 19.0, 0.6, 2)])
-def test_each_model_gets_its_own_noise_model(tau, theta, fs, fd, snr, detune, seed):
-    # under c = 0.5, the linear model's best noise model here, the closed loop lets
-    # the linear model explain as much as any valve law: no friction is found
+def test_the_search_goes_on_under_the_valve_laws_own_noise_model(tau, theta, fs, fd,
+                                                                 snr, detune, seed):
+    # under c = 0.5, a noise model 0.2 off the one of the valve law's coarse fit, the
+    # closed loop lets the linear block explain as much as any valve law: no friction
     rec = simulate_loop(tau, theta, fs, fd, snr=snr, detune=detune, seed=seed)
     assert fit_hammerstein(rec.op, rec.pv, noise_c=0.5).fs < 0.5
     fit = fit_hammerstein(rec.op, rec.pv)
-    assert within(fit, fs, fd) and fit.noise_c == 0.8
+    assert within(fit, fs, fd) and fit.noise_c == 0.7
 
 
 @pytest.mark.parametrize("n, q", [(3000, 1), (12000, 3)])

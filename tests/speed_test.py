@@ -68,10 +68,7 @@ def test_batched_sensitivities_give_the_same_closed_loop(monkeypatch):
 def test_one_blas_thread_gives_the_same_closed_loop(monkeypatch):
     limited = se_loop()
 
-    class Free:
-        def limit(self, **kw):
-            return contextlib.nullcontext()
-    monkeypatch.setattr(controllers, "_blas", lambda: Free())
+    monkeypatch.setattr(controllers, "one_blas_thread", contextlib.nullcontext)
     same(limited, se_loop())
 
 

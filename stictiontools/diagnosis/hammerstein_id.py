@@ -10,6 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
+from .._threads import one_blas_thread
+
 __all__ = ["HammersteinFit", "fit_hammerstein", "he_positions"]
 
 NPOLES = 14
@@ -220,8 +222,11 @@ def _n_eff(res):
 UNCERTAINTY_LEVEL = 20.0
 
 #: The c of the integrated-noise models L = (1 - q^-1) / (1 - c q^-1) tried (L is
-#: monic, so the costs compare across c).
-NOISE_C = (0.0, 0.5, 0.8, 0.9, 0.95, 0.98)
+#: monic, so the costs compare across c). Steps of 0.1 where white noise and load
+#: are alike: under a c 0.1-0.2 off the true one, a valve law with a tiny fS, which
+#: lets the linear block fit the controller's reaction to noise, can cost less than
+#: the true friction (docs/diagnosis.md).
+NOISE_C = (0.0, 0.3, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 
 
 #: Starts of the valve tried by the dense stage, in units of fS from the first OP.
@@ -401,8 +406,12 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     else:
         raise ValueError(f"prefilter must be 'difference' or 'highpass' "
                          f"(got {prefilter!r})")
-    result = _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top,
-                       np.asarray(starts, float))
+    # one BLAS thread: the costs of a healthy loop are flat and tie to the last bits,
+    # and a product's rounding depends on its thread count, so with more threads the
+    # fit (and the verdict) would depend on the machine
+    with one_blas_thread():
+        result = _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense,
+                           n_top, np.asarray(starts, float))
     j_best, fs, fd, _, o, pole, d, gain = result["best"]
     j_lin, allfs, allfd, per_point = (result[k] for k in ("j_lin", "fs", "fd", "per"))
     res, ys = result["residual"], result["ys"]

@@ -20,8 +20,8 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -5.417, "evidence": 0.665, "improvement": -2.662, "horch": 2.867,
-           "curve_fit": 2.293, "regular": 1.6, "friction_share": 6.802}
+WEIGHTS = {"bias": -5.446, "evidence": 0.814, "improvement": -2.808, "horch": 2.281,
+           "curve_fit": 1.457, "regular": 1.744, "friction_share": 6.685}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05

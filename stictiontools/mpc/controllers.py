@@ -6,13 +6,13 @@ iteration), :class:`StictionInversionMPC` the linear model (11) and the inverse 
 the stiction-embedding MPC (9) is in :mod:`.embedding`.
 """
 import copy
-import functools
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._checks import as_finite, as_signal
+from .._threads import one_blas_thread
 from ..processes import as_process
 from ..valves import HeStiction
 from .compiled import is_condensed
@@ -65,15 +65,6 @@ class ControllerState:
     target: TargetResult          #: last good target (the fallback when one fails)
     last: StepInfo = None         #: the last sample's StepInfo
     k: int = 0                    #: samples taken since the last reset
-
-
-@functools.lru_cache(maxsize=None)
-def _blas():
-    """One BLAS thread around a sample: its dense products are small (about 100 x 100),
-    where threads cannot pay, and with another busy process on the machine they made a
-    sample 4-5 times slower (README, "Measured")."""
-    from threadpoolctl import ThreadpoolController
-    return ThreadpoolController()
 
 
 def check_weights(**weights):
@@ -248,7 +239,10 @@ class OffsetFreeMPC:
         u : ndarray, shape (m,)
             Valve inputs, within [u_min, u_max].
         """
-        with _blas().limit(limits=1, user_api="blas"):
+        # one BLAS thread: a sample's dense products are small (about 100 x 100), where
+        # threads cannot pay, and with another busy process on the machine they made a
+        # sample 4-5 times slower (README, "Measured")
+        with one_blas_thread():
             return self._step(y, y_sp)
 
     def _step(self, y, y_sp):
