@@ -7,9 +7,9 @@ import pytest
 
 from stictiontools import HeStiction
 from stictiontools.cli import main
-from stictiontools.diagnosis import (LoopRecord, curve_fit_index, detect_oscillation,
-                                     diagnose, fit_hammerstein, he_positions, horch_index,
-                                     read_csv, simulate_loop)
+from stictiontools.diagnosis import (WEIGHTS, LoopRecord, curve_fit_index,
+                                     detect_oscillation, diagnose, fit_hammerstein,
+                                     he_positions, horch_index, read_csv, simulate_loop)
 
 
 def write_csv(path, rec, delim=",", header=("Time", "PV", "OP", "SP"), extra=False):
@@ -153,6 +153,19 @@ def test_friction_share_separates_a_sticky_limit_cycle_from_a_healthy_loop(
     # takes the smallest fS of the grids
     assert sticky_diagnosis.indices["friction_share"] > 0.3
     assert healthy_diagnosis.indices["friction_share"] < 0.1
+
+
+def test_fd_ratio_is_the_fitted_law_and_a_dead_band_raises_the_score(
+        sticky_diagnosis):
+    d = sticky_diagnosis
+    assert d.indices["fd_ratio"] == pytest.approx(d.model.fd / d.model.fs, rel=1e-12)
+    assert d.indices["fd_ratio"] == pytest.approx(3.0 / 6.0, abs=0.15)
+    # the score is the logistic of WEIGHTS on the indices, and a sticky valve's fit
+    # leans to a dead band (fD near fS) while a valve law fitted to a healthy loop
+    # jumps (fD << fS), so fd_ratio raises the score
+    z = WEIGHTS["bias"] + sum(w * d.indices[k] for k, w in WEIGHTS.items() if k != "bias")
+    assert d.score == pytest.approx(1 / (1 + np.exp(-z)), rel=1e-12)
+    assert WEIGHTS["fd_ratio"] > 0
 
 
 def test_healthy_loop_is_not_flagged_and_gets_zero_friction(healthy_diagnosis):

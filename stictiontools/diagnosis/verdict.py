@@ -20,8 +20,9 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -5.446, "evidence": 0.814, "improvement": -2.808, "horch": 2.281,
-           "curve_fit": 1.457, "regular": 1.744, "friction_share": 6.685}
+WEIGHTS = {"bias": -5.785, "evidence": 0.598, "improvement": -3.172, "horch": 1.392,
+           "curve_fit": 1.611, "regular": 1.625, "friction_share": 6.38,
+           "fd_ratio": 2.539}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
@@ -49,7 +50,8 @@ class Diagnosis:
         Fit of the identified Hammerstein model (1 is perfect).
     indices : dict
         The individual indices (``horch``, ``curve_fit``, ``improvement``,
-        ``evidence``, ``regularity``, ``period``), for inspection.
+        ``evidence``, ``friction_share``, ``fd_ratio``, ``regularity``,
+        ``period``), for inspection.
     model : HammersteinFit
         The identified model (valve law and linear block), in decimated samples.
     decimation : int
@@ -120,7 +122,10 @@ def features(rec):
         ``horch``, ``curve_fit``, ``regular`` (1 if oscillating),
         ``friction_share`` (fitted fS over the 2-98 % range of OP, at most 1: a
         limit cycle of stiction moves OP by about fS, a valve law fitted to other
-        small nonlinearities has a tiny fS), ``regularity``, ``period``.
+        small nonlinearities has a tiny fS), ``fd_ratio`` (fitted fD over fS, 0
+        without friction: a valve law fitted to a healthy loop jumps, fD << fS,
+        while a sticky valve's fit leans to a dead band, fD near fS),
+        ``regularity``, ``period``.
     fit : HammersteinFit
     osc : Oscillation
     q : int
@@ -137,6 +142,7 @@ def features(rec):
         "curve_fit": curve_fit_index(op, pv, period),
         "regular": float(osc.oscillating),
         "friction_share": float(min(fit.fs / span, 1.0)) if span > 0 else 0.0,
+        "fd_ratio": float(fit.fd / fit.fs) if fit.fs > 0 else 0.0,
         "regularity": float(osc.regularity),
         "period": float(period * q) if np.isfinite(period) else None,
     }
