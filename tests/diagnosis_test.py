@@ -192,6 +192,48 @@ def test_csv_reader_semicolons_any_case_extra_columns(tmp_path, sticky):
     np.testing.assert_allclose(rec.op, sticky.op, rtol=1e-9)
 
 
+def test_csv_reader_decimal_commas_in_a_semicolon_file(tmp_path, sticky):
+    path = write_csv(tmp_path / "eu.csv", sticky, delim=";")
+    path.write_text(path.read_text().replace(".", ","))
+    rec = read_csv(path)
+    np.testing.assert_allclose(rec.pv, sticky.pv, rtol=1e-9)
+    np.testing.assert_allclose(rec.sp, sticky.sp, rtol=1e-9)
+
+
+def with_time_column(path, cells):
+    lines = path.read_text().splitlines()
+    lines[1:] = [c + ln[ln.index(","):] for c, ln in zip(cells, lines[1:])]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("start, fmt", [
+    ("2024-05-01 23:50:00", "%Y-%m-%d %H:%M:%S"),            # crosses midnight
+    ("2024-05-01 12:00:00", "%Y-%m-%dT%H:%M:%SZ"),
+    ("2024-05-01 12:00:00.500+02:00", None),                 # isoformat, milliseconds
+])
+def test_csv_reader_iso_datetimes_give_the_sample_time(tmp_path, sticky, start, fmt):
+    from datetime import datetime, timedelta
+    # every third step 5 s, the others 1 s: the median step is 1 s
+    steps = np.where(np.arange(sticky.n) % 3 == 0, 5, 1)
+    seconds = np.r_[0, np.cumsum(steps[1:])]
+    t0 = datetime.fromisoformat(start)
+    stamps = [t0 + timedelta(seconds=int(k)) for k in seconds]
+    cells = [t.strftime(fmt) if fmt else t.isoformat(timespec="milliseconds")
+             for t in stamps]
+    rec = read_csv(with_time_column(write_csv(tmp_path / "hist.csv", sticky), cells))
+    assert rec.ts == 1.0 and rec.n == sticky.n
+    np.testing.assert_allclose(rec.pv, sticky.pv, rtol=1e-9)
+
+
+def test_a_time_that_is_neither_a_number_nor_a_datetime_is_refused(tmp_path, sticky):
+    cells = [f"2024-05-01 12:{i // 60 % 60:02d}:{i % 60:02d}" for i in range(sticky.n)]
+    cells[18] = "yesterday"
+    path = with_time_column(write_csv(tmp_path / "t.csv", sticky), cells)
+    with pytest.raises(ValueError, match="row 19 is neither a number nor an ISO 8601"):
+        read_csv(path)
+
+
 @pytest.mark.parametrize("problem, message", [
     ("no_pv", "no PV column"),
     ("text", "non-numeric"),

@@ -6,6 +6,7 @@ the International Stiction Data Base file ``isdb10.mat``. No paper equations her
 import csv
 import os
 from dataclasses import dataclass, field
+from datetime import datetime
 
 import numpy as np
 
@@ -100,13 +101,57 @@ def _column(header, name, where, required=True):
     return None
 
 
+def _numbers(cells, where, column, decimal_comma):
+    values = np.empty(len(cells))
+    for i, cell in enumerate(cells):
+        text = cell.replace(",", ".") if decimal_comma else cell
+        try:
+            values[i] = float(text) if text and text.lower() != "nan" else np.nan
+        except ValueError:
+            raise ValueError(f"{where}: non-numeric {column!r} entry {cell!r} at data "
+                             f"row {i + 1}") from None
+    return values
+
+
+def _is_datetime(cell):
+    try:
+        float(cell.replace(",", "."))
+        return False
+    except ValueError:
+        return _parse_datetime(cell) is not None
+
+
+def _parse_datetime(cell):
+    try:
+        return datetime.fromisoformat(cell.replace("Z", "+00:00"))
+    except ValueError:
+        return None
+
+
+def _seconds(cells, where, column):
+    """An ISO 8601 date-time column as seconds from its first stamp."""
+    stamps = []
+    for i, cell in enumerate(cells):
+        stamp = _parse_datetime(cell)
+        if stamp is None:
+            raise ValueError(f"{where}: {column!r} entry {cell!r} at data row {i + 1} is "
+                             f"neither a number nor an ISO 8601 date-time")
+        stamps.append(stamp)
+    try:
+        return np.array([(t - stamps[0]).total_seconds() for t in stamps])
+    except TypeError:
+        raise ValueError(f"{where}: {column!r} mixes date-times with and without a "
+                         f"time zone") from None
+
+
 def read_csv(path, name=None):
     """Read a loop record from a CSV file with columns Time, PV, OP, SP.
 
-    Column names are case-insensitive, the delimiter is a comma or a semicolon and
-    extra columns are ignored. The sample time is the median step of the Time column
-    (irregular stamps are tolerated); without a Time column it is 1 (sample index).
-    Without an SP column the set point is the mean PV.
+    Column names are case-insensitive, the delimiter is a comma or a semicolon (then
+    a decimal comma is read as a point) and extra columns are ignored. The sample time
+    is the median step of the Time column, numbers in seconds or ISO 8601 date-times
+    such as ``2024-05-01 12:00:05`` (irregular stamps are tolerated); without a Time
+    column it is 1 (sample index). Without an SP column the set point is the mean PV.
 
     Parameters
     ----------
@@ -140,19 +185,17 @@ def read_csv(path, name=None):
     header, body = rows[0], rows[1:]
     cols = {k: _column(header, k, path, required=k in ("pv", "op"))
             for k in ("time", "pv", "op", "sp")}
+    # a semicolon file is usually a decimal-comma one (a comma cannot delimit there)
+    decimal_comma = delim == ";"
     data = {}
     for key, j in cols.items():
         if j is None:
             continue
-        values = np.empty(len(body))
-        for i, row in enumerate(body):
-            cell = row[j].strip() if j < len(row) else ""
-            try:
-                values[i] = float(cell) if cell and cell.lower() != "nan" else np.nan
-            except ValueError:
-                raise ValueError(f"{path}: non-numeric {header[j].strip()!r} entry "
-                                 f"{cell!r} at data row {i + 1}") from None
-        data[key] = values
+        cells = [row[j].strip() if j < len(row) else "" for row in body]
+        if key == "time" and cells and _is_datetime(cells[0]):
+            data[key] = _seconds(cells, path, header[j].strip())
+            continue
+        data[key] = _numbers(cells, path, header[j].strip(), decimal_comma)
     ts = 1.0
     if "time" in data and len(data["time"]) >= 2:
         steps = np.diff(data["time"])
