@@ -262,6 +262,23 @@ def test_bad_records_name_the_file_and_the_problem(tmp_path, sticky, problem, me
     assert main(["diagnose", str(path), "--no-progress"]) == 2
 
 
+def test_a_constant_op_is_refused_by_name_and_a_rarely_moving_one_diagnosed(
+        tmp_path, sticky):
+    manual = LoopRecord("manual", sticky.pv, np.full(sticky.n, 40.0), sticky.sp)
+    with pytest.raises(ValueError, match="manual: OP is constant"):
+        diagnose(manual)
+    with pytest.raises(ValueError, match="op is constant"):
+        fit_hammerstein(manual.op, manual.pv)
+    path = write_csv(tmp_path / "manual.csv", manual)
+    assert main(["diagnose", str(path), "--no-progress"]) == 2
+    # an OP that moves on 1 % of the samples has no 2-98 % range; its whole range
+    # bounds the friction
+    op = np.full(sticky.n, 40.0)
+    op[::100] = 45.0
+    d = diagnose(LoopRecord("rare", sticky.pv, op, sticky.sp))
+    assert 0.0 <= d.score <= 1.0 and 0.0 <= d.model.fs <= 5.0
+
+
 def write_isdb(path, sticky, healthy):
     """An isdb10.mat-shaped file: cdata.<sector>.loopN structures (MATLAB v5)."""
     from scipy.io import savemat

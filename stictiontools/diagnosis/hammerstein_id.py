@@ -380,6 +380,11 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     -------
     HammersteinFit
 
+    Raises
+    ------
+    ValueError
+        `op` and `pv` of different lengths, a constant `op`, an unknown `prefilter`.
+
     Examples
     --------
     >>> rng = np.random.default_rng(1)
@@ -396,7 +401,16 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     max_delay = int(min(30, N // 20) if max_delay is None else max_delay)
     delays = np.arange(1, max_delay + 1)  # PV_k is read before OP_k is computed
     poles = _poles(N / 10 if max_tau is None else max_tau)
+    if len(op) != len(pv):
+        raise ValueError(f"op and pv must have the same length (got {len(op)} and "
+                         f"{len(pv)})")
+    if not np.ptp(op) > 0:
+        raise ValueError("op is constant: a valve input that does not move shows "
+                         "nothing of the valve")
     span = np.subtract(*np.percentile(op, [98, 2]))
+    # an OP that sits at one value most of the time (saturated, or moved rarely)
+    # still bounds the friction by its whole range
+    span = span if span > 0 else np.ptp(op)
     fs_max = float(span if fs_max is None else fs_max)
     if prefilter == "highpass":
         pres = [_Highpass(int(window or max(N // 8, 21)) | 1)]

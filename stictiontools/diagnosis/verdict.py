@@ -130,10 +130,19 @@ def features(rec):
     osc : Oscillation
     q : int
         Decimation factor.
+
+    Raises
+    ------
+    ValueError
+        OP constant in the analysed samples.
     """
     op, pv, sp, q, osc = _prepare(rec)
+    if not np.ptp(op) > 0:
+        raise ValueError(f"{rec.source or rec.name}: OP is constant in the analysed "
+                         f"samples (a loop in manual, or an output that was not "
+                         f"recorded): the record shows nothing of the valve")
     fit = fit_hammerstein(op, pv)
-    span = float(np.subtract(*np.percentile(op, [98, 2])))
+    span = float(np.subtract(*np.percentile(op, [98, 2]))) or float(np.ptp(op))
     period = osc.period if np.isfinite(osc.period) else np.nan
     feats = {
         "evidence": float(np.log1p(fit.evidence)),
@@ -168,6 +177,11 @@ def diagnose(record, *, weights=None):
     Returns
     -------
     Diagnosis
+
+    Raises
+    ------
+    ValueError
+        OP constant in the analysed samples (naming the record).
 
     Examples
     --------
