@@ -200,6 +200,18 @@ def test_csv_reader_decimal_commas_in_a_semicolon_file(tmp_path, sticky):
     np.testing.assert_allclose(rec.sp, sticky.sp, rtol=1e-9)
 
 
+@pytest.mark.parametrize("encoding", ["utf-8-sig", "latin-1"])
+def test_csv_reader_byte_order_mark_and_latin1(tmp_path, sticky, encoding):
+    # spreadsheet exports: a byte-order mark before "Time" (which must still give the
+    # sample time, not the default 1), a unit in Latin-1 in an extra column
+    rec = LoopRecord("x", sticky.pv, sticky.op, sticky.sp, ts=2.5)
+    path = write_csv(tmp_path / "x.csv", rec, extra=True)
+    path.write_bytes(path.read_text().replace("Mode", "T [\u00b0C]", 1).encode(encoding))
+    got = read_csv(path)
+    assert got.ts == 2.5
+    np.testing.assert_allclose(got.pv, sticky.pv, rtol=1e-9)
+
+
 def with_time_column(path, cells):
     lines = path.read_text().splitlines()
     lines[1:] = [c + ln[ln.index(","):] for c, ln in zip(cells, lines[1:])]

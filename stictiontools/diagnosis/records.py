@@ -152,6 +152,7 @@ def read_csv(path, name=None):
     is the median step of the Time column, numbers in seconds or ISO 8601 date-times
     such as ``2024-05-01 12:00:05`` (irregular stamps are tolerated); without a Time
     column it is 1 (sample index). Without an SP column the set point is the mean PV.
+    The file is UTF-8 (a byte-order mark is skipped) or else Latin-1.
 
     Parameters
     ----------
@@ -173,10 +174,14 @@ def read_csv(path, name=None):
     path = os.fspath(path)
     name = name or os.path.splitext(os.path.basename(path))[0]
     try:
-        with open(path, newline="") as fh:
-            text = fh.read()
+        with open(path, "rb") as fh:
+            raw = fh.read()
     except OSError as exc:
         raise ValueError(f"{path}: cannot read ({exc.strerror})") from None
+    try:    # UTF-8, with the byte-order mark spreadsheet programs write
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:      # a legacy export (a degree sign in Latin-1)
+        text = raw.decode("latin-1")
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if not lines:
         raise ValueError(f"{path}: empty file")
