@@ -215,7 +215,8 @@ class HeStiction(_ValveLaw):
         fs, fd = getattr(result, "fs", None), getattr(result, "fd", None)
         if fs is None or fd is None:
             raise ValueError(f"result: the diagnosis of {getattr(result, 'loop', '?')!r} "
-                             f"is undetermined; there is no friction estimate to use")
+                             f"is undetermined; there is no friction estimate to use "
+                             f"(pass its .model to use the fitted friction anyway)")
         return cls(float(fs), min(float(fd), float(fs)), M=1.0, limits=limits)
 
     def __repr__(self):

@@ -182,6 +182,16 @@ def test_from_diagnosis_feeds_the_estimate_to_a_valve_law(sticky_diagnosis):
                                [d.fs, d.fd, 1.0])
 
 
+def test_an_undetermined_diagnosis_has_no_friction_but_its_model_has(sticky):
+    d = diagnose(sticky, weights={"bias": 0.0})     # score 0.5: undetermined
+    assert d.stiction is None and d.score == 0.5 and d.fs is None and d.fd is None
+    with pytest.raises(ValueError, match="undetermined.*pass its .model"):
+        HeStiction.from_diagnosis(d)
+    law = HeStiction.from_diagnosis(d.model)
+    np.testing.assert_allclose([law.fs.item(), law.fd.item()], [d.model.fs, d.model.fd])
+    assert within(d.model, 6.0, 3.0)
+
+
 # ---- readers --------------------------------------------------------------------------
 def test_csv_reader_semicolons_any_case_extra_columns(tmp_path, sticky):
     path = write_csv(tmp_path / "loop7.csv", sticky, delim=";",
