@@ -175,6 +175,19 @@ def test_healthy_loop_is_not_flagged_and_gets_zero_friction(healthy_diagnosis):
     assert bool(law.healthy.item())
 
 
+@pytest.mark.parametrize("flip", ["pv", "op"])
+def test_a_reverse_acting_loop_gets_the_same_diagnosis(sticky, sticky_diagnosis, flip):
+    # a negative process gain (PV and SP mirrored) or a valve that closes as OP rises
+    # (OP mirrored in its range) changes the sign of the gain, not the friction
+    r = sticky
+    rec = (LoopRecord("m", -r.pv, r.op, -r.sp) if flip == "pv"
+           else LoopRecord("m", r.pv, 100.0 - r.op, r.sp))
+    d, ref = diagnose(rec), sticky_diagnosis
+    np.testing.assert_allclose([d.score, d.fs, d.fd], [ref.score, ref.fs, ref.fd],
+                               rtol=1e-6)
+    assert np.sign(d.model.gain) == -np.sign(ref.model.gain)
+
+
 def test_from_diagnosis_feeds_the_estimate_to_a_valve_law(sticky_diagnosis):
     d = sticky_diagnosis
     law = HeStiction.from_diagnosis(d)
