@@ -1,7 +1,8 @@
 """Stiction diagnosis benchmark: ISDB loops against their labels, the Pisa records'
 consistency, simulated loops with known friction, and the time per loop.
 
-    python benchmarks/diagnosis.py [--isdb DIR] [--pisa DIR] [--sim N] [--json]
+    python benchmarks/diagnosis.py [--isdb DIR] [--pisa DIR] [--sim N] [--seed S[,S...]]
+                                   [--json]
 
 ISDB: the International Stiction Data Base (Jelali and Huang, Detection and Diagnosis
 of Stiction in Control Loops, Springer 2010) exported to CSV with a labels.csv
@@ -9,7 +10,8 @@ of Stiction in Control Loops, Springer 2010) exported to CSV with a labels.csv
 (Bacci di Capaci 2018; Bauer et al., Ind. Eng. Chem. Res. 58 (2019) 11430). Neither
 ships with stictiontools; point --isdb and --pisa at your copies. Simulated loops are
 generated (random_loops, seed 11 unless --seed says otherwise: seeds 7, 13 and 17
-trained the score's weights). The last line with --json is one JSON object.
+trained the score's weights; several seeds are also pooled). The last line with --json
+is one JSON object.
 """
 import argparse
 import csv
@@ -58,12 +60,40 @@ def confusion(pred, truth):
     return out
 
 
+def _sim_report(n, seed, jobs):
+    loops = random_loops(n, seed=seed)
+    res = _run([r for r, _, _ in loops], jobs)
+    truth = [fs > 0 for _, fs, _ in loops]
+    pred = [d.stiction for d, _, _ in res]
+    right = [p is t for p, t in zip(pred, truth)]
+    ok = [d.stiction is True and within(d.fs, d.fd, fs, fd)
+          for (d, _, _), (_, fs, fd) in zip(res, loops) if fs > 0]
+    healthy_zero = [d.fs == 0.0 for (d, _, _), (_, fs, _) in zip(res, loops) if fs == 0]
+    t3000 = [t for _, t, _ in res]
+    print(f"simulated, seed {seed}: detection accuracy {np.mean(right):.3f}; fS, fD "
+          f"within tolerance on {np.mean(ok):.3f} of sticky loops; healthy fS = 0 on "
+          f"{np.mean(healthy_zero):.3f}; time per 3000-sample loop median "
+          f"{np.median(t3000):.2f} s, max {np.max(t3000):.2f} s (1 BLAS thread)")
+    return {"loops": len(loops), "seed": seed,
+            "detection_accuracy": float(np.mean(right)),
+            "quantified_within_tolerance": float(np.mean(ok)),
+            "healthy_fs_zero": float(np.mean(healthy_zero)),
+            "confusion": confusion(pred, truth),
+            "counts": {"loops": len(loops), "detected_right": int(sum(right)),
+                       "sticky": len(ok), "quantified_within_tolerance": int(sum(ok)),
+                       "healthy": len(healthy_zero),
+                       "healthy_fs_zero": int(sum(healthy_zero))},
+            "time_per_3000_samples_s": {"median": float(np.median(t3000)),
+                                        "max": float(np.max(t3000))}}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--isdb", default=None, help="directory of ISDB CSV files + labels.csv")
     ap.add_argument("--pisa", default=None, help="directory of the Pisa records")
     ap.add_argument("--sim", type=int, default=100, help="simulated loops (default 100)")
-    ap.add_argument("--seed", type=int, default=11, help="seed of the simulated loops")
+    ap.add_argument("--seed", default="11",
+                    help="seed of the simulated loops, or several: 7,11,13,17 (pooled)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -96,26 +126,18 @@ def main(argv=None):
         print(f"Pisa: {sum(d.stiction is True for d, _, _ in res)}/{len(files)} stiction; "
               f"fS = {np.round(fs, 2).tolist()}, CV {cv}")
     if args.sim:
-        loops = random_loops(args.sim, seed=args.seed)
-        res = _run([r for r, _, _ in loops], args.jobs)
-        truth = [fs > 0 for _, fs, _ in loops]
-        pred = [d.stiction for d, _, _ in res]
-        acc = float(np.mean([p is t for p, t in zip(pred, truth)]))
-        ok = [d.stiction is True and within(d.fs, d.fd, fs, fd)
-              for (d, _, _), (_, fs, fd) in zip(res, loops) if fs > 0]
-        healthy_zero = [d.fs == 0.0 for (d, _, _), (_, fs, _) in zip(res, loops) if fs == 0]
-        t3000 = [t for _, t, n in res]
-        report["sim"] = {"loops": len(loops), "seed": args.seed,
-                         "detection_accuracy": acc,
-                         "quantified_within_tolerance": float(np.mean(ok)),
-                         "healthy_fs_zero": float(np.mean(healthy_zero)),
-                         "confusion": confusion(pred, truth),
-                         "time_per_3000_samples_s": {"median": float(np.median(t3000)),
-                                                     "max": float(np.max(t3000))}}
-        print(f"simulated: detection accuracy {acc:.3f}; fS, fD within tolerance on "
-              f"{np.mean(ok):.3f} of sticky loops; healthy fS = 0 on "
-              f"{np.mean(healthy_zero):.3f}; time per 3000-sample loop median "
-              f"{np.median(t3000):.2f} s, max {np.max(t3000):.2f} s (1 BLAS thread)")
+        seeds = [int(v) for v in str(args.seed).split(",")]
+        per_seed = {seed: _sim_report(args.sim, seed, args.jobs) for seed in seeds}
+        report["sim"] = per_seed[seeds[0]]
+        if len(seeds) > 1:
+            report["sims"] = per_seed
+            counts = {k: sum(r["counts"][k] for r in per_seed.values())
+                      for k in per_seed[seeds[0]]["counts"]}
+            report["sims_pooled"] = counts
+            print(f"seeds {args.seed}: detection {counts['detected_right']}/"
+                  f"{counts['loops']}, fS, fD within tolerance "
+                  f"{counts['quantified_within_tolerance']}/{counts['sticky']}, healthy "
+                  f"fS = 0 {counts['healthy_fs_zero']}/{counts['healthy']}")
     if args.json:
         print(json.dumps(report))
 
