@@ -338,6 +338,13 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
             "fs": allfs, "fd": allfd, "residual": ys - gain * zs, "ys": ys}
 
 
+def op_span(op):
+    """The range of OP that bounds fS: its 2-98 % range, or its whole range when OP sits
+    at one value most of the time (saturated, or moved rarely)."""
+    span = float(np.subtract(*np.percentile(op, [98, 2])))
+    return span if span > 0 else float(np.ptp(op))
+
+
 def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
                     fs_max=None, n_fs=16, n_fd=6, n_dense=40, n_top=20,
                     starts=START_OFFSETS, prefilter="difference", noise_c=None):
@@ -397,21 +404,17 @@ def fit_hammerstein(op, pv, *, max_delay=None, max_tau=None, window=None,
     """
     op = np.asarray(op, float)
     pv = np.asarray(pv, float)
-    N = len(op)
-    max_delay = int(min(30, N // 20) if max_delay is None else max_delay)
-    delays = np.arange(1, max_delay + 1)  # PV_k is read before OP_k is computed
-    poles = _poles(N / 10 if max_tau is None else max_tau)
     if len(op) != len(pv):
         raise ValueError(f"op and pv must have the same length (got {len(op)} and "
                          f"{len(pv)})")
     if not np.ptp(op) > 0:
         raise ValueError("op is constant: a valve input that does not move shows "
                          "nothing of the valve")
-    span = np.subtract(*np.percentile(op, [98, 2]))
-    # an OP that sits at one value most of the time (saturated, or moved rarely)
-    # still bounds the friction by its whole range
-    span = span if span > 0 else np.ptp(op)
-    fs_max = float(span if fs_max is None else fs_max)
+    N = len(op)
+    max_delay = int(min(30, N // 20) if max_delay is None else max_delay)
+    delays = np.arange(1, max_delay + 1)  # PV_k is read before OP_k is computed
+    poles = _poles(N / 10 if max_tau is None else max_tau)
+    fs_max = op_span(op) if fs_max is None else float(fs_max)
     if prefilter == "highpass":
         pres = [_Highpass(int(window or max(N // 8, 21)) | 1)]
     elif prefilter == "difference":

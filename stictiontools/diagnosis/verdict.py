@@ -9,7 +9,7 @@ from dataclasses import dataclass, asdict
 import numpy as np
 
 from .detection import curve_fit_index, horch_index
-from .hammerstein_id import fit_hammerstein, HammersteinFit
+from .hammerstein_id import fit_hammerstein, HammersteinFit, op_span
 from .oscillation import detect_oscillation, Oscillation
 from .records import LoopRecord
 
@@ -142,7 +142,7 @@ def features(rec):
                          f"samples (a loop in manual, or an output that was not "
                          f"recorded): the record shows nothing of the valve")
     fit = fit_hammerstein(op, pv)
-    span = float(np.subtract(*np.percentile(op, [98, 2]))) or float(np.ptp(op))
+    span = op_span(op)
     period = osc.period if np.isfinite(osc.period) else np.nan
     feats = {
         "evidence": float(np.log1p(fit.evidence)),
