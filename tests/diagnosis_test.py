@@ -269,6 +269,40 @@ def test_a_time_that_is_neither_a_number_nor_a_datetime_is_refused(tmp_path, sti
         read_csv(path)
 
 
+def test_gaps_in_time_split_the_record_and_the_longest_run_is_diagnosed(
+        tmp_path, sticky, healthy):
+    # a historian export that joins three days: another loop's samples before a jump
+    # of a day (sample 700) and after a step back in time (sample 2600); the step of
+    # 5 sample times at sample 300 is an irregular stamp, not a gap
+    pv = np.r_[healthy.pv[:700], sticky.pv[700:2600], healthy.pv[2600:]]
+    op = np.r_[healthy.op[:700], sticky.op[700:2600], healthy.op[2600:]]
+    path = write_csv(tmp_path / "days.csv", LoopRecord("days", pv, op, sticky.sp))
+    steps = np.ones(sticky.n)
+    steps[300], steps[700], steps[2600] = 5.0, 86400.0, -2 * 86400.0
+    seconds = np.cumsum(np.r_[0.0, steps[1:]])
+    rec = read_csv(with_time_column(path, [f"{v:.10g}" for v in seconds]))
+    assert rec.ts == 1.0 and rec.breaks == (700, 2600)
+    assert rec.runs == [(0, 700), (700, 2600), (2600, sticky.n)]
+    d = diagnose(rec)
+    alone = diagnose(LoopRecord("run", rec.pv[700:2600], rec.op[700:2600],
+                                rec.sp[700:2600]))
+    assert d.samples == (700, 2600) and alone.samples == (0, 1900)
+    assert d.stiction is True and within(d, 6.0, 3.0)
+    np.testing.assert_allclose([d.score, d.fs, d.fd], [alone.score, alone.fs, alone.fd],
+                               rtol=1e-12)
+    assert json.loads(json.dumps(d.to_dict()))["samples"] == [700, 2600]
+
+
+@pytest.mark.parametrize("breaks, message", [
+    ((0,), "breaks must be increasing sample indices in 1..199"),
+    ((120, 60), "breaks must be increasing"),
+    ((50, 120), "longest continuous run .* has 80 samples"),
+])
+def test_bad_breaks_are_refused(breaks, message):
+    with pytest.raises(ValueError, match=message):
+        LoopRecord("b", pv=np.zeros(200), op=np.arange(200.0), breaks=breaks)
+
+
 @pytest.mark.parametrize("problem, message", [
     ("no_pv", "no PV column"),
     ("text", "non-numeric"),

@@ -127,14 +127,14 @@ def plot_diagnosis(record, result, path):
     from .hammerstein_id import _lag, he_positions
     from .verdict import _prepare
 
-    op, pv, sp, q, _ = _prepare(record)    # the samples the model was fitted to
+    op, pv, sp, q, _, (first, _) = _prepare(record)    # the samples of the fit
     n = len(op)
     m = result.model
     x = he_positions(op, [m.fs], [m.fd], m.x0)[0]
     sim = _lag(x - x[0], m.pole, m.order)
     sim = np.r_[np.zeros(m.delay), sim[:n - m.delay]] * m.gain
     sim += np.mean(pv) - np.mean(sim)
-    t = np.arange(n) * record.ts * q
+    t = (first + np.arange(n) * q) * record.ts
     fig, (a1, a2, a3) = figure(3, 1, figsize=(7, 8))
     verdict = {True: "stiction", False: "no stiction", None: "undetermined"}[result.stiction]
     a1.plot(op, pv, ".", ms=2, color="0.6", label="record")

@@ -10,10 +10,16 @@ from datetime import datetime
 
 import numpy as np
 
-__all__ = ["LoopRecord", "read_csv", "read_isdb", "loop_files", "MIN_SAMPLES"]
+__all__ = ["LoopRecord", "read_csv", "read_isdb", "loop_files", "MIN_SAMPLES",
+           "GAP_STEPS"]
 
 #: Shortest record a diagnosis accepts: fewer samples cannot show a limit cycle.
 MIN_SAMPLES = 100
+
+#: A Time step longer than this many sample times (or one that goes back) is a gap:
+#: the samples on either side are not one continuous run (historian exports join
+#: the days they hold; the irregular stamps of one run vary by far less).
+GAP_STEPS = 5
 
 
 @dataclass(frozen=True)
@@ -32,12 +38,17 @@ class LoopRecord:
         Sample time in seconds.
     source : str, optional
         Where the record came from (a path), for messages.
+    breaks : tuple of int, optional
+        Samples that start a new continuous run after a gap in time (:func:`read_csv`
+        finds them in the Time column); a diagnosis analyses the longest run.
 
     Examples
     --------
     >>> rec = LoopRecord("demo", pv=np.sin(np.arange(200) / 5), op=np.arange(200.0))
     >>> rec.n, rec.ts, float(rec.sp[0]) == float(np.mean(rec.pv))
     (200, 1.0, True)
+    >>> LoopRecord("joined", pv=np.zeros(300), op=np.zeros(300), breaks=(120,)).runs
+    [(0, 120), (120, 300)]
     """
 
     name: str
@@ -46,6 +57,7 @@ class LoopRecord:
     sp: np.ndarray = None
     ts: float = 1.0
     source: str = field(default="", compare=False)
+    breaks: tuple = ()
 
     def __post_init__(self):
         where = self.source or self.name
@@ -76,6 +88,17 @@ class LoopRecord:
                              f"{MIN_SAMPLES}")
         if not (np.isfinite(self.ts) and self.ts > 0):
             raise ValueError(f"{where}: sample time ts must be > 0 (got {self.ts!r})")
+        breaks = tuple(int(b) for b in np.atleast_1d(np.asarray(self.breaks, int)))
+        if any(not 0 < b < n for b in breaks) or list(breaks) != sorted(set(breaks)):
+            raise ValueError(f"{where}: breaks must be increasing sample indices in "
+                             f"1..{n - 1} (got {self.breaks!r})")
+        object.__setattr__(self, "breaks", breaks)
+        longest = max(stop - start for start, stop in self.runs)
+        if breaks and longest < MIN_SAMPLES:
+            raise ValueError(f"{where}: the longest continuous run between the gaps "
+                             f"in time (before samples {', '.join(map(str, breaks))}) "
+                             f"has {longest} samples, a diagnosis needs at least "
+                             f"{MIN_SAMPLES}")
         for key, arr in arrays.items():
             object.__setattr__(self, key, arr)
         object.__setattr__(self, "ts", float(self.ts))
@@ -89,6 +112,16 @@ class LoopRecord:
     def error(self):
         """Control error SP - PV."""
         return self.sp - self.pv
+
+    @property
+    def runs(self):
+        """The continuous runs between the breaks, as (start, stop) sample indices."""
+        edges = [0, *self.breaks, self.n]
+        return list(zip(edges[:-1], edges[1:]))
+
+    def longest_run(self):
+        """The longest continuous run, the latest of equally long ones (start, stop)."""
+        return max(self.runs, key=lambda r: (r[1] - r[0], r[0]))
 
 
 def _column(header, name, where, required=True):
@@ -151,7 +184,9 @@ def read_csv(path, name=None):
     a decimal comma is read as a point) and extra columns are ignored. The sample time
     is the median step of the Time column, numbers in seconds or ISO 8601 date-times
     such as ``2024-05-01 12:00:05`` (irregular stamps are tolerated); without a Time
-    column it is 1 (sample index). Without an SP column the set point is the mean PV.
+    column it is 1 (sample index). A step of more than ``GAP_STEPS`` sample times, or
+    one back in time, is a gap between two runs of the record (``LoopRecord.breaks``).
+    Without an SP column the set point is the mean PV.
     The file is UTF-8 (a byte-order mark is skipped) or else Latin-1.
 
     Parameters
@@ -201,13 +236,15 @@ def read_csv(path, name=None):
             data[key] = _seconds(cells, path, header[j].strip())
             continue
         data[key] = _numbers(cells, path, header[j].strip(), decimal_comma)
-    ts = 1.0
+    ts, breaks = 1.0, ()
     if "time" in data and len(data["time"]) >= 2:
         steps = np.diff(data["time"])
         if not np.all(np.isfinite(steps)) or np.median(steps) <= 0:
             raise ValueError(f"{path}: the Time column does not increase")
         ts = float(np.median(steps))
-    return LoopRecord(name, data["pv"], data["op"], data.get("sp"), ts, source=path)
+        breaks = tuple(np.flatnonzero((steps > GAP_STEPS * ts) | (steps < 0)) + 1)
+    return LoopRecord(name, data["pv"], data["op"], data.get("sp"), ts, source=path,
+                      breaks=breaks)
 
 
 def read_isdb(path, sector=None):

@@ -20,9 +20,9 @@ __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
 MAX_SAMPLES = 4000
 
 #: Logistic weights of the score, on the features of :func:`features`.
-WEIGHTS = {"bias": -5.785, "evidence": 0.598, "improvement": -3.172, "horch": 1.392,
-           "curve_fit": 1.611, "regular": 1.625, "friction_share": 6.38,
-           "fd_ratio": 2.539}
+WEIGHTS = {"bias": -5.506, "evidence": 0.643, "improvement": -3.018, "horch": 1.284,
+           "curve_fit": 1.022, "regular": 1.645, "friction_share": 6.27,
+           "fd_ratio": 2.553}
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
@@ -58,6 +58,9 @@ class Diagnosis:
         Samples of the record per sample of the analysis.
     ts : float
         Sample time of the record.
+    samples : (int, int)
+        The record samples analysed, start and stop (the last ``MAX_SAMPLES`` after
+        decimation of the longest run between gaps in time).
     """
 
     loop: str
@@ -73,6 +76,7 @@ class Diagnosis:
     model: HammersteinFit
     decimation: int
     ts: float
+    samples: tuple = None
 
     def to_dict(self):
         """A JSON-ready dict (the ``diagnose --json`` object of one loop)."""
@@ -84,28 +88,33 @@ class Diagnosis:
                       for k, v in asdict(self.model).items()}
         d["ts"] = self.ts
         d["decimation"] = self.decimation
+        d["samples"] = None if self.samples is None else [int(v) for v in self.samples]
         return d
 
 
 def _prepare(rec):
-    """Decimate (block means) a long record with a long period, then keep at most
-    MAX_SAMPLES; returns op, pv, sp, factor, oscillation."""
-    osc = detect_oscillation(rec.error)
+    """The analysed samples of a record: its longest continuous run, decimated (block
+    means) when it is long with a long period, then at most its last MAX_SAMPLES;
+    returns op, pv, sp, factor, oscillation and the (start, stop) record samples."""
+    start, stop = rec.longest_run()
+    op, pv, sp = rec.op[start:stop], rec.pv[start:stop], rec.sp[start:stop]
+    osc = detect_oscillation(sp - pv)
+    n = len(op)
     q = 1
     # He's law acts on the raw OP: block means distort it (of the 6 sticky loops of
     # seed 7 with a period over 400 samples, decimated 4 got their friction within
     # the tolerance, undecimated 5), so decimate only a record longer than the
     # analysis window whose period is long, no more than it takes to fit it there
-    if rec.n > MAX_SAMPLES and osc.period > 400:
-        q = max(1, min(int(osc.period // 150), -(-rec.n // MAX_SAMPLES)))
-    n = rec.n // q
-    block = lambda v: v[:n * q].reshape(n, q).mean(axis=1)
-    op, pv, sp = (block(v) for v in (rec.op, rec.pv, rec.sp))
-    if n > MAX_SAMPLES:
-        op, pv, sp = op[-MAX_SAMPLES:], pv[-MAX_SAMPLES:], sp[-MAX_SAMPLES:]
+    if n > MAX_SAMPLES and osc.period > 400:
+        q = max(1, min(int(osc.period // 150), -(-n // MAX_SAMPLES)))
+    m = n // q
+    block = lambda v: v[:m * q].reshape(m, q).mean(axis=1)
+    op, pv, sp = (block(v) for v in (op, pv, sp))
+    kept = min(m, MAX_SAMPLES)
+    op, pv, sp = op[m - kept:], pv[m - kept:], sp[m - kept:]
     if q > 1:
         osc = detect_oscillation(sp - pv)
-    return op, pv, sp, q, osc
+    return op, pv, sp, q, osc, (start + (m - kept) * q, start + m * q)
 
 
 def features(rec):
@@ -130,13 +139,16 @@ def features(rec):
     osc : Oscillation
     q : int
         Decimation factor.
+    samples : (int, int)
+        The analysed samples of the record, start and stop: the last ``MAX_SAMPLES``
+        (after decimation) of its longest continuous run.
 
     Raises
     ------
     ValueError
         OP constant in the analysed samples.
     """
-    op, pv, sp, q, osc = _prepare(rec)
+    op, pv, sp, q, osc, samples = _prepare(rec)
     if not np.ptp(op) > 0:
         raise ValueError(f"{rec.source or rec.name}: OP is constant in the analysed "
                          f"samples (a loop in manual, or an output that was not "
@@ -155,7 +167,7 @@ def features(rec):
         "regularity": float(osc.regularity),
         "period": float(period * q) if np.isfinite(period) else None,
     }
-    return feats, fit, osc, q
+    return feats, fit, osc, q, samples
 
 
 def _score(feats, weights=None):
@@ -192,7 +204,7 @@ def diagnose(record, *, weights=None):
     """
     if not isinstance(record, LoopRecord):
         raise TypeError(f"record must be a LoopRecord (got {type(record).__name__})")
-    feats, fit, osc, q = features(record)
+    feats, fit, osc, q, samples = features(record)
     score = _score(feats, weights)
     if abs(score - 0.5) < UNDETERMINED_BAND:
         verdict = None
@@ -204,4 +216,4 @@ def diagnose(record, *, weights=None):
     elif verdict is False:
         fs = fd = fs_std = fd_std = 0.0
     return Diagnosis(record.name, bool(osc.oscillating), verdict, score, fs, fd,
-                     fs_std, fd_std, fit.fit, feats, fit, q, record.ts)
+                     fs_std, fd_std, fit.fit, feats, fit, q, record.ts, samples)
