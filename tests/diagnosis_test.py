@@ -296,6 +296,7 @@ def test_gaps_in_time_split_the_record_and_the_longest_run_is_diagnosed(
 @pytest.mark.parametrize("breaks, message", [
     ((0,), "breaks must be increasing sample indices in 1..199"),
     ((120, 60), "breaks must be increasing"),
+    ((60.5,), "breaks must be increasing sample indices"),
     ((50, 120), "longest continuous run .* has 80 samples"),
 ])
 def test_bad_breaks_are_refused(breaks, message):

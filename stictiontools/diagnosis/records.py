@@ -88,8 +88,9 @@ class LoopRecord:
                              f"{MIN_SAMPLES}")
         if not (np.isfinite(self.ts) and self.ts > 0):
             raise ValueError(f"{where}: sample time ts must be > 0 (got {self.ts!r})")
-        breaks = tuple(int(b) for b in np.atleast_1d(np.asarray(self.breaks, int)))
-        if any(not 0 < b < n for b in breaks) or list(breaks) != sorted(set(breaks)):
+        breaks = tuple(np.atleast_1d(self.breaks).tolist())
+        if (not all(isinstance(b, int) and 0 < b < n for b in breaks)
+                or list(breaks) != sorted(set(breaks))):
             raise ValueError(f"{where}: breaks must be increasing sample indices in "
                              f"1..{n - 1} (got {self.breaks!r})")
         object.__setattr__(self, "breaks", breaks)
