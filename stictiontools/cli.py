@@ -159,8 +159,10 @@ def _diagnose(args):
             verdict = {True: "stiction", False: "no stiction", None: "undetermined"}
             fr = (f"  fS = {r.fs:.3g} +- {r.fs_std:.2g}, fD = {r.fd:.3g} +- {r.fd_std:.2g}"
                   if r.stiction else "")
+            # a long record, or one with gaps in time, is analysed in part: say which
+            part = f", samples {r.samples[0]}-{r.samples[1]}" if r.samples[0] else ""
             print(f"{r.loop}: {verdict[r.stiction]} (score {r.score:.2f}, "
-                  f"{'oscillating' if r.oscillating else 'not oscillating'}){fr}")
+                  f"{'oscillating' if r.oscillating else 'not oscillating'}{part}){fr}")
     if errors:
         raise ValueError(f"{len(errors)} of {len(errors) + len(results)} files could not "
                          f"be diagnosed")

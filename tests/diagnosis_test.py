@@ -270,7 +270,7 @@ def test_a_time_that_is_neither_a_number_nor_a_datetime_is_refused(tmp_path, sti
 
 
 def test_gaps_in_time_split_the_record_and_the_longest_run_is_diagnosed(
-        tmp_path, sticky, healthy):
+        tmp_path, capsys, sticky, healthy):
     # a historian export that joins three days: another loop's samples before a jump
     # of a day (sample 700) and after a step back in time (sample 2600); the step of
     # 5 sample times at sample 300 is an irregular stamp, not a gap
@@ -291,6 +291,8 @@ def test_gaps_in_time_split_the_record_and_the_longest_run_is_diagnosed(
     np.testing.assert_allclose([d.score, d.fs, d.fd], [alone.score, alone.fs, alone.fd],
                                rtol=1e-12)
     assert json.loads(json.dumps(d.to_dict()))["samples"] == [700, 2600]
+    assert main(["diagnose", str(path), "--no-progress"]) == 0
+    assert "samples 700-2600)" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("breaks, message", [
