@@ -275,12 +275,16 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
     fs_c = np.linspace(0.0, fs_max, n_fs)[1:]
     FS, FD = pairs(fs_c, np.linspace(0.0, 1.0, n_fd))
     X = he_positions(op, FS, FD)
-    # every other pole is enough to rank the noise models
-    pre = min(pres, key=lambda p: _costs(p(X), p(pv), poles[::2], delays)[0].min())
+    # every other pole is enough to rank the noise models; the winner's ranking costs
+    # are the even poles of its coarse grid (each pole's costs are computed alone)
+    ranked = [_costs(p(X), p(pv), poles[::2], delays) for p in pres]
+    k = min(range(len(pres)), key=lambda i: ranked[i][0].min())
+    pre, yf = pres[k], pres[k](pv)
     j_lin = min(_costs(p(op[None]), p(pv), poles, delays)[0].min() for p in pres)
-    yf = pre(pv)
-    best, per = pick(*_costs(pre(X), yf, poles, delays), FS, FD, np.zeros(len(FS)), poles,
-                     delays)
+    coarse = [np.empty((len(FS), 2, len(poles), len(delays))) for _ in range(2)]
+    for full, even, odd in zip(coarse, ranked[k], _costs(pre(X), yf, poles[1::2], delays)):
+        full[:, :, ::2], full[:, :, 1::2] = even, odd
+    best, per = pick(*coarse, FS, FD, np.zeros(len(FS)), poles, delays)
     # 2: fine friction grid (the cost is rugged in fS: slip instants move in steps),
     # linear block near the coarse optimum
     fs_f = np.linspace(0.0, fs_max, 3 * n_fs)[1:]
