@@ -94,11 +94,11 @@ class LoopRecord:
             raise ValueError(f"{where}: breaks must be increasing sample indices in "
                              f"1..{n - 1} (got {self.breaks!r})")
         object.__setattr__(self, "breaks", breaks)
-        longest = max(stop - start for start, stop in self.runs)
-        if breaks and longest < MIN_SAMPLES:
+        start, stop = self.longest_run()
+        if breaks and stop - start < MIN_SAMPLES:
             raise ValueError(f"{where}: the longest continuous run between the gaps "
                              f"in time (before samples {', '.join(map(str, breaks))}) "
-                             f"has {longest} samples, a diagnosis needs at least "
+                             f"has {stop - start} samples, a diagnosis needs at least "
                              f"{MIN_SAMPLES}")
         for key, arr in arrays.items():
             object.__setattr__(self, key, arr)
