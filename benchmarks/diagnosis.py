@@ -2,7 +2,7 @@
 consistency, simulated loops with known friction, and the time per loop.
 
     python benchmarks/diagnosis.py [--isdb DIR] [--pisa DIR] [--sim N] [--seed S[,S...]]
-                                   [--json]
+                                   [--disturbed N] [--json]
 
 ISDB: the International Stiction Data Base (Jelali and Huang, Detection and Diagnosis
 of Stiction in Control Loops, Springer 2010) exported to CSV with a labels.csv
@@ -10,8 +10,10 @@ of Stiction in Control Loops, Springer 2010) exported to CSV with a labels.csv
 (Bacci di Capaci 2018; Bauer et al., Ind. Eng. Chem. Res. 58 (2019) 11430). Neither
 ships with stictiontools; point --isdb and --pisa at your copies. Simulated loops are
 generated (random_loops, seed 11 unless --seed says otherwise: seeds 7, 13 and 17
-trained the score's weights; several seeds are also pooled). The last line with --json
-is one JSON object.
+trained the score's weights; several seeds are also pooled). --disturbed N adds, per
+seed, N healthy loops with an external oscillation (disturbed_loops, never trained on):
+the false alarms of the look-alike of stiction. The last line with --json is one JSON
+object.
 """
 import argparse
 import csv
@@ -24,7 +26,7 @@ import numpy as np
 from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 
-from stictiontools.diagnosis import diagnose, random_loops, read_csv
+from stictiontools.diagnosis import diagnose, disturbed_loops, random_loops, read_csv
 
 
 def _timed(rec):
@@ -87,6 +89,22 @@ def _sim_report(n, seed, jobs):
                                         "max": float(np.max(t3000))}}
 
 
+def _disturbed_report(n, seed, jobs):
+    loops = disturbed_loops(n, seed=seed)
+    res = _run([r for r, _ in loops], jobs)
+    out = {}
+    for shape in sorted({s for _, s in loops}):
+        pred = [d.stiction for (d, _, _), (_, s) in zip(res, loops) if s == shape]
+        out[shape] = {"loops": len(pred), "no stiction": sum(p is False for p in pred),
+                      "stiction": sum(p is True for p in pred),
+                      "undetermined": sum(p is None for p in pred)}
+    right = sum(v["no stiction"] for v in out.values())
+    print(f"healthy loops with an external oscillation, seed {seed}: {right}/{len(loops)} "
+          f"right; " + "; ".join(f"{k}: {v['stiction']} false alarms, {v['undetermined']} "
+                                 f"undetermined of {v['loops']}" for k, v in out.items()))
+    return {"loops": len(loops), "seed": seed, "right": right, "by_shape": out}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--isdb", default=None, help="directory of ISDB CSV files + labels.csv")
@@ -94,6 +112,8 @@ def main(argv=None):
     ap.add_argument("--sim", type=int, default=100, help="simulated loops (default 100)")
     ap.add_argument("--seed", default="11",
                     help="seed of the simulated loops, or several: 7,11,13,17 (pooled)")
+    ap.add_argument("--disturbed", type=int, default=0,
+                    help="healthy loops with an external oscillation per seed (default 0)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -138,6 +158,18 @@ def main(argv=None):
                   f"{counts['loops']}, fS, fD within tolerance "
                   f"{counts['quantified_within_tolerance']}/{counts['sticky']}, healthy "
                   f"fS = 0 {counts['healthy_fs_zero']}/{counts['healthy']}")
+    if args.disturbed:
+        seeds = [int(v) for v in str(args.seed).split(",")]
+        report["disturbed"] = {seed: _disturbed_report(args.disturbed, seed, args.jobs)
+                               for seed in seeds}
+        if len(seeds) > 1:
+            pooled = {k: sum(r["by_shape"][s][k] for r in report["disturbed"].values()
+                             for s in r["by_shape"])
+                      for k in ("loops", "no stiction", "stiction", "undetermined")}
+            report["disturbed_pooled"] = pooled
+            print(f"seeds {args.seed}, external oscillation: {pooled['no stiction']}/"
+                  f"{pooled['loops']} right, {pooled['stiction']} false alarms, "
+                  f"{pooled['undetermined']} undetermined")
     if args.json:
         print(json.dumps(report))
 

@@ -8,8 +8,9 @@ import pytest
 from stictiontools import HeStiction
 from stictiontools.cli import main
 from stictiontools.diagnosis import (WEIGHTS, LoopRecord, curve_fit_index,
-                                     detect_oscillation, diagnose, fit_hammerstein,
-                                     he_positions, horch_index, read_csv, simulate_loop)
+                                     detect_oscillation, diagnose, disturbed_loops,
+                                     fit_hammerstein, he_positions, horch_index, read_csv,
+                                     simulate_loop)
 
 
 def write_csv(path, rec, delim=",", header=("Time", "PV", "OP", "SP"), extra=False):
@@ -125,6 +126,39 @@ def test_the_search_goes_on_under_the_valve_laws_own_noise_model(tau, theta, fs,
     assert fit_hammerstein(rec.op, rec.pv, noise_c=0.5).fs < 0.5
     fit = fit_hammerstein(rec.op, rec.pv)
     assert within(fit, fs, fd) and fit.noise_c == 0.7
+
+
+@pytest.mark.parametrize("shape", ["sine", "square"])
+def test_an_external_oscillation_enters_pv_and_leaves_the_other_draws(shape):
+    plain = simulate_loop(30.0, 5.0, 0.0, 0.0, seed=4)
+    none = simulate_loop(30.0, 5.0, 0.0, 0.0, oscillation=(0.0, 300.0),
+                         oscillation_shape=shape, seed=4)
+    np.testing.assert_array_equal(none.pv, plain.pv)   # its phase has its own stream
+    rec = simulate_loop(30.0, 5.0, 0.0, 0.0, oscillation=(3.0, 300.0),
+                        oscillation_shape=shape, seed=4)
+    # the controller's output cancels it (a well-rejected square wave leaves PV only
+    # short pulses at its edges)
+    osc = detect_oscillation(rec.op - rec.op.mean())
+    assert osc.oscillating and abs(osc.period - 300.0) < 15.0
+    assert not detect_oscillation(plain.op - plain.op.mean()).oscillating
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"oscillation": (-1.0, 300.0)}, "amplitude must be finite and >= 0"),
+    ({"oscillation": (np.nan, 300.0)}, "amplitude must be finite and >= 0"),
+    ({"oscillation": (1.0, 2.0)}, "period must be finite and over two sample times"),
+    ({"oscillation": (1.0, 300.0), "oscillation_shape": "triangle"},
+     "oscillation_shape must be one of")])
+def test_bad_oscillations_are_refused(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        simulate_loop(30.0, 5.0, 0.0, 0.0, **kwargs)
+
+
+def test_disturbed_loops_are_healthy_and_oscillate_by_turns_of_shape():
+    loops = disturbed_loops(4, seed=3)
+    assert [s for _, s in loops] == ["sine", "square", "sine", "square"]
+    assert all(rec.source == "fs=0.0,fd=0.0" for rec, _ in loops)
+    assert all(detect_oscillation(rec.op - rec.op.mean()).oscillating for rec, _ in loops)
 
 
 @pytest.mark.parametrize("n, q", [(3000, 1), (12000, 3)])

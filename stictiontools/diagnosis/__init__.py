@@ -11,9 +11,9 @@ from .oscillation import Oscillation, detect_oscillation, acf
 from .detection import horch_index, curve_fit_index
 from .hammerstein_id import HammersteinFit, fit_hammerstein, he_positions
 from .verdict import Diagnosis, diagnose, features, WEIGHTS
-from .simloops import simulate_loop, random_loops
+from .simloops import simulate_loop, random_loops, disturbed_loops
 
 __all__ = ["LoopRecord", "read_csv", "read_isdb", "loop_files", "MIN_SAMPLES", "GAP_STEPS",
            "Oscillation", "detect_oscillation", "acf", "horch_index", "curve_fit_index",
            "HammersteinFit", "fit_hammerstein", "he_positions", "Diagnosis", "diagnose",
-           "features", "WEIGHTS", "simulate_loop", "random_loops"]
+           "features", "WEIGHTS", "simulate_loop", "random_loops", "disturbed_loops"]

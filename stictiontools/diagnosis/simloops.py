@@ -1,14 +1,17 @@
 """Simulated loop records with known friction, for testing the diagnosis.
 
 A PI controller (SIMC tuning) on a first-order-plus-dead-time process with He's
-sticky valve (4), a slow load disturbance and measurement noise of a given SNR.
+sticky valve (4), a slow load disturbance, measurement noise of a given SNR and, for
+the look-alike of stiction, an external oscillation on PV.
 """
 import numpy as np
 from scipy.signal import lfilter
 
 from .records import LoopRecord
 
-__all__ = ["simulate_loop", "random_loops"]
+__all__ = ["simulate_loop", "random_loops", "disturbed_loops"]
+
+OSCILLATION_SHAPES = ("sine", "square")
 
 
 def _run(a, gain, theta, kc, ki, fs, fd, load, noise, sp, u0):
@@ -37,8 +40,27 @@ def _run(a, gain, theta, kc, ki, fs, fd, load, noise, sp, u0):
     return y, u
 
 
+def _external(n, ts, amplitude, period, shape, rng):
+    """An oscillation of PV from outside the loop: a sine, or a square wave through a
+    first-order lag of period / 40 (the rounded edges of a process upstream)."""
+    if not (np.isfinite(amplitude) and amplitude >= 0):
+        raise ValueError(f"oscillation amplitude must be finite and >= 0 (got {amplitude})")
+    if not (np.isfinite(period) and period > 2 * ts):
+        raise ValueError(f"oscillation period must be finite and over two sample times "
+                         f"({2 * ts} s; got {period})")
+    if shape not in OSCILLATION_SHAPES:
+        raise ValueError(f"oscillation_shape must be one of {OSCILLATION_SHAPES} "
+                         f"(got {shape!r})")
+    phase = 2 * np.pi * (ts * np.arange(n) / period + rng.uniform())
+    if shape == "sine":
+        return amplitude * np.sin(phase)
+    b = np.exp(-ts * 40 / period)
+    return amplitude * lfilter([1 - b], [1, -b], np.sign(np.sin(phase)))
+
+
 def simulate_loop(tau, theta, fs, fd, snr=20.0, n=3000, ts=1.0, gain=1.5,
-                  load_std=1.0, detune=1.0, seed=0, name=None):
+                  load_std=1.0, detune=1.0, oscillation=None, oscillation_shape="sine",
+                  seed=0, name=None):
     """One loop record of a PI-controlled FOPTD process with a sticky valve.
 
     Parameters
@@ -57,8 +79,16 @@ def simulate_loop(tau, theta, fs, fd, snr=20.0, n=3000, ts=1.0, gain=1.5,
         Standard deviation of the slow load disturbance on PV (time constant 10 tau).
     detune : float, default 1.0
         Controller gain factor on SIMC tuning (tau_c = theta).
+    oscillation : (float, float), optional
+        An external oscillating load on PV, ``(amplitude, period)`` in PV units and
+        seconds (amplitude >= 0, period over two sample times), of random phase: an
+        oscillation that enters from outside the loop, which the diagnosis must not
+        take for stiction.
+    oscillation_shape : {"sine", "square"}, default "sine"
+        Its shape; a square wave passes a first-order lag of period / 40.
     seed : int
-        Seed of the disturbance and noise draws.
+        Seed of the disturbance and noise draws (the oscillation's phase has its own
+        stream, so a loop without it is the same with or without this option).
 
     Returns
     -------
@@ -70,6 +100,10 @@ def simulate_loop(tau, theta, fs, fd, snr=20.0, n=3000, ts=1.0, gain=1.5,
     >>> rec = simulate_loop(30.0, 5.0, fs=4.0, fd=2.0, seed=1)
     >>> rec.n, rec.ts, rec.source
     (3000, 1.0, 'fs=4.0,fd=2.0')
+    >>> from stictiontools.diagnosis import detect_oscillation
+    >>> rec = simulate_loop(30.0, 5.0, 0.0, 0.0, oscillation=(3.0, 300.0), seed=1)
+    >>> round(detect_oscillation(rec.sp - rec.pv).period, -1)
+    300.0
     """
     rng = np.random.default_rng(seed)
     a = float(np.exp(-ts / tau))
@@ -80,6 +114,10 @@ def simulate_loop(tau, theta, fs, fd, snr=20.0, n=3000, ts=1.0, gain=1.5,
     b = np.exp(-ts / (10 * tau))
     load = lfilter([1.0], [1, -b], rng.normal(size=n + 500))[500:]
     load *= load_std / (np.std(load) or 1.0)
+    if oscillation is not None:
+        amplitude, period = (float(v) for v in oscillation)
+        load = load + _external(n, ts, amplitude, period, oscillation_shape,
+                                np.random.default_rng([seed, 1]))
     sp, u0 = 50.0, 50.0
     clean, _ = _run(a, gain, th, kc, ki, fs, fd, load, np.zeros(n), sp, u0)
     sigma = np.std(clean) / np.sqrt(snr)
@@ -120,4 +158,43 @@ def random_loops(count, seed=0, sticky_fraction=0.5, fs_range=(1.0, 8.0)):
                             fd=fd, snr=rng.uniform(8, 40), detune=rng.uniform(0.6, 1.2),
                             seed=int(rng.integers(2**31)), name=f"sim{i:03d}")
         out.append((rec, fs, fd))
+    return out
+
+
+def disturbed_loops(count, seed=0):
+    """Healthy loops whose PV carries an external oscillation, the look-alike of stiction.
+
+    The ranges of :func:`random_loops` with a healthy valve, and an oscillation from
+    outside the loop (an upstream loop's limit cycle, a cyclic feed): shapes sine and
+    square by turns, amplitude 1-4 times the slow load's standard deviation, period
+    3-12 times the process's time constant plus dead time.
+
+    Parameters
+    ----------
+    count : int
+        Number of loops.
+    seed : int, default 0
+        Seed of every draw.
+
+    Returns
+    -------
+    list of (LoopRecord, str)
+        Each loop and its oscillation's shape.
+
+    Examples
+    --------
+    >>> [shape for _, shape in disturbed_loops(3, seed=5)]
+    ['sine', 'square', 'sine']
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(count):
+        tau, theta = rng.uniform(15, 80), rng.uniform(2, 15)
+        shape = OSCILLATION_SHAPES[i % 2]
+        rec = simulate_loop(tau=tau, theta=theta, fs=0.0, fd=0.0, snr=rng.uniform(8, 40),
+                            detune=rng.uniform(0.6, 1.2),
+                            oscillation=(rng.uniform(1, 4), rng.uniform(3, 12) * (tau + theta)),
+                            oscillation_shape=shape, seed=int(rng.integers(2**31)),
+                            name=f"dist{i:03d}")
+        out.append((rec, shape))
     return out
