@@ -71,10 +71,12 @@ def _sim_report(n, seed, jobs):
     ok = [d.stiction is True and within(d.fs, d.fd, fs, fd)
           for (d, _, _), (_, fs, fd) in zip(res, loops) if fs > 0]
     healthy_zero = [d.fs == 0.0 for (d, _, _), (_, fs, _) in zip(res, loops) if fs == 0]
+    weak = sum(d.weak_evidence for (d, _, _), (_, fs, _) in zip(res, loops) if fs > 0)
     t3000 = [t for _, t, _ in res]
     print(f"simulated, seed {seed}: detection accuracy {np.mean(right):.3f}; fS, fD "
           f"within tolerance on {np.mean(ok):.3f} of sticky loops; healthy fS = 0 on "
-          f"{np.mean(healthy_zero):.3f}; time per 3000-sample loop median "
+          f"{np.mean(healthy_zero):.3f}; {weak} sticky loops found with weak evidence; "
+          f"time per 3000-sample loop median "
           f"{np.median(t3000):.2f} s, max {np.max(t3000):.2f} s (1 BLAS thread)")
     return {"loops": len(loops), "seed": seed,
             "detection_accuracy": float(np.mean(right)),
@@ -84,7 +86,8 @@ def _sim_report(n, seed, jobs):
             "counts": {"loops": len(loops), "detected_right": int(sum(right)),
                        "sticky": len(ok), "quantified_within_tolerance": int(sum(ok)),
                        "healthy": len(healthy_zero),
-                       "healthy_fs_zero": int(sum(healthy_zero))},
+                       "healthy_fs_zero": int(sum(healthy_zero)),
+                       "found_with_weak_evidence": int(weak)},
             "time_per_3000_samples_s": {"median": float(np.median(t3000)),
                                         "max": float(np.max(t3000))}}
 
@@ -95,13 +98,17 @@ def _disturbed_report(n, seed, jobs):
     out = {}
     for shape in sorted({s for _, s in loops}):
         pred = [d.stiction for (d, _, _), (_, s) in zip(res, loops) if s == shape]
+        weak = [d.weak_evidence for (d, _, _), (_, s) in zip(res, loops) if s == shape]
         out[shape] = {"loops": len(pred), "no stiction": sum(p is False for p in pred),
                       "stiction": sum(p is True for p in pred),
-                      "undetermined": sum(p is None for p in pred)}
+                      "undetermined": sum(p is None for p in pred),
+                      "stiction_weak_evidence": sum(weak)}
     right = sum(v["no stiction"] for v in out.values())
     print(f"healthy loops with an external oscillation, seed {seed}: {right}/{len(loops)} "
-          f"right; " + "; ".join(f"{k}: {v['stiction']} false alarms, {v['undetermined']} "
-                                 f"undetermined of {v['loops']}" for k, v in out.items()))
+          f"right; " + "; ".join(f"{k}: {v['stiction']} false alarms ("
+                                 f"{v['stiction_weak_evidence']} marked weak evidence), "
+                                 f"{v['undetermined']} undetermined of {v['loops']}"
+                                 for k, v in out.items()))
     return {"loops": len(loops), "seed": seed, "right": right, "by_shape": out}
 
 
@@ -129,11 +136,14 @@ def main(argv=None):
         bacc, tpr, tnr = balanced(pred, truth)
         report["isdb"] = {"loops": len(names), "balanced_accuracy": bacc, "tpr": tpr,
                           "tnr": tnr, "confusion": confusion(pred, truth),
-                          "wrong": [n for n, p, t in zip(names, pred, truth) if p is not t]}
+                          "wrong": [n for n, p, t in zip(names, pred, truth) if p is not t],
+                          "weak_evidence": [n for n, (d, _, _) in zip(names, res)
+                                            if d.weak_evidence]}
         report["isdb_time"] = {"max_s": max(t for _, t, _ in res),
                                "median_s": float(np.median([t for _, t, _ in res]))}
         print(f"ISDB: balanced accuracy {bacc:.3f} (TPR {tpr:.3f}, TNR {tnr:.3f}) on "
-              f"{len(names)} loops; {report['isdb']['confusion']}")
+              f"{len(names)} loops; {report['isdb']['confusion']}; weak evidence: "
+              f"{report['isdb']['weak_evidence']}")
     if args.pisa:
         files = sorted(glob.glob(os.path.join(args.pisa, "*.csv")))
         res = _run([read_csv(f) for f in files], args.jobs)
@@ -165,10 +175,12 @@ def main(argv=None):
         if len(seeds) > 1:
             pooled = {k: sum(r["by_shape"][s][k] for r in report["disturbed"].values()
                              for s in r["by_shape"])
-                      for k in ("loops", "no stiction", "stiction", "undetermined")}
+                      for k in ("loops", "no stiction", "stiction", "undetermined",
+                                "stiction_weak_evidence")}
             report["disturbed_pooled"] = pooled
             print(f"seeds {args.seed}, external oscillation: {pooled['no stiction']}/"
-                  f"{pooled['loops']} right, {pooled['stiction']} false alarms, "
+                  f"{pooled['loops']} right, {pooled['stiction']} false alarms ("
+                  f"{pooled['stiction_weak_evidence']} marked weak evidence), "
                   f"{pooled['undetermined']} undetermined")
     if args.json:
         print(json.dumps(report))

@@ -161,8 +161,11 @@ def _diagnose(args):
                   if r.stiction else "")
             # a long record, or one with gaps in time, is analysed in part: say which
             part = f", samples {r.samples[0]}-{r.samples[1]}" if r.samples[0] else ""
+            weak = ("  weak evidence: an oscillation from outside the loop looks alike"
+                    if r.weak_evidence else "")
             print(f"{r.loop}: {verdict[r.stiction]} (score {r.score:.2f}, "
-                  f"{'oscillating' if r.oscillating else 'not oscillating'}{part}){fr}")
+                  f"{'oscillating' if r.oscillating else 'not oscillating'}{part}){fr}"
+                  f"{weak}")
     if errors:
         raise ValueError(f"{len(errors)} of {len(errors) + len(results)} files could not "
                          f"be diagnosed")

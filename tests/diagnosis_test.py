@@ -7,10 +7,10 @@ import pytest
 
 from stictiontools import HeStiction
 from stictiontools.cli import main
-from stictiontools.diagnosis import (WEIGHTS, LoopRecord, curve_fit_index,
-                                     detect_oscillation, diagnose, disturbed_loops,
-                                     fit_hammerstein, he_positions, horch_index, read_csv,
-                                     simulate_loop)
+from stictiontools.diagnosis import (WEAK_IMPROVEMENT, WEIGHTS, LoopRecord,
+                                     curve_fit_index, detect_oscillation, diagnose,
+                                     disturbed_loops, fit_hammerstein, he_positions,
+                                     horch_index, read_csv, simulate_loop)
 
 
 def write_csv(path, rec, delim=",", header=("Time", "PV", "OP", "SP"), extra=False):
@@ -227,6 +227,22 @@ def test_from_diagnosis_feeds_the_estimate_to_a_valve_law(sticky_diagnosis):
     law = HeStiction.from_diagnosis(d)
     np.testing.assert_allclose([law.fs.item(), law.fd.item(), law.M.item()],
                                [d.fs, d.fd, 1.0])
+
+
+def test_a_flagged_external_oscillation_is_marked_weak_evidence(
+        tmp_path, capsys, sticky_diagnosis, healthy_diagnosis):
+    rec, shape = disturbed_loops(7, seed=1)[6]
+    d = diagnose(rec)
+    # the score takes this healthy loop with a sine from outside for stiction (the
+    # method's limit); its valve law explains under 1 % of the prediction error
+    assert shape == "sine" and d.stiction is True
+    assert d.model.improvement < WEAK_IMPROVEMENT and d.weak_evidence
+    assert d.to_dict()["weak_evidence"] is True
+    assert sticky_diagnosis.stiction and not sticky_diagnosis.weak_evidence
+    assert sticky_diagnosis.model.improvement > WEAK_IMPROVEMENT
+    assert not healthy_diagnosis.weak_evidence
+    assert main(["diagnose", str(write_csv(tmp_path / "d.csv", rec)), "--no-progress"]) == 0
+    assert "weak evidence: an oscillation from outside the loop" in capsys.readouterr().out
 
 
 def test_an_undetermined_diagnosis_has_no_friction_but_its_model_has(sticky):

@@ -10,10 +10,11 @@ from .records import (LoopRecord, read_csv, read_isdb, loop_files, MIN_SAMPLES,
 from .oscillation import Oscillation, detect_oscillation, acf
 from .detection import horch_index, curve_fit_index
 from .hammerstein_id import HammersteinFit, fit_hammerstein, he_positions
-from .verdict import Diagnosis, diagnose, features, WEIGHTS
+from .verdict import Diagnosis, diagnose, features, WEIGHTS, WEAK_IMPROVEMENT
 from .simloops import simulate_loop, random_loops, disturbed_loops
 
 __all__ = ["LoopRecord", "read_csv", "read_isdb", "loop_files", "MIN_SAMPLES", "GAP_STEPS",
            "Oscillation", "detect_oscillation", "acf", "horch_index", "curve_fit_index",
            "HammersteinFit", "fit_hammerstein", "he_positions", "Diagnosis", "diagnose",
-           "features", "WEIGHTS", "simulate_loop", "random_loops", "disturbed_loops"]
+           "features", "WEIGHTS", "WEAK_IMPROVEMENT", "simulate_loop", "random_loops",
+           "disturbed_loops"]

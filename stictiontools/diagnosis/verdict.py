@@ -14,7 +14,7 @@ from .oscillation import detect_oscillation, Oscillation
 from .records import LoopRecord
 
 __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
-           "MAX_SAMPLES"]
+           "MAX_SAMPLES", "WEAK_IMPROVEMENT"]
 
 #: Records longer than this (after decimation) are cut to their last MAX_SAMPLES.
 MAX_SAMPLES = 4000
@@ -26,6 +26,13 @@ WEIGHTS = {"bias": -5.506, "evidence": 0.643, "improvement": -3.018, "horch": 1.
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
+
+#: A stiction verdict whose valve law lowers the one-step prediction error by less than
+#: this factor is marked ``weak_evidence``: an oscillation from outside the loop gets a
+#: dead band that explains as little, and the loop's shape carries the score. Fixed
+#: where the share of such false alarms marked less the share of the true detections
+#: marked is largest on the training loops: 41 of 54 against 16 of 164 (docs/diagnosis.md).
+WEAK_IMPROVEMENT = 1.01
 
 
 @dataclass(frozen=True)
@@ -61,6 +68,11 @@ class Diagnosis:
     samples : (int, int)
         The record samples analysed, start and stop (the last ``MAX_SAMPLES`` after
         decimation of the longest run between gaps in time).
+    weak_evidence : bool
+        A stiction verdict whose valve law lowers the prediction error by less than
+        ``WEAK_IMPROVEMENT`` (1 %): the shape of the loop carries it, and an
+        oscillation entering from outside the loop looks alike; check the loops
+        upstream for the same period.
     """
 
     loop: str
@@ -77,6 +89,7 @@ class Diagnosis:
     decimation: int
     ts: float
     samples: tuple = None
+    weak_evidence: bool = False
 
     def to_dict(self):
         """A JSON-ready dict (the ``diagnose --json`` object of one loop)."""
@@ -89,6 +102,7 @@ class Diagnosis:
         d["ts"] = self.ts
         d["decimation"] = self.decimation
         d["samples"] = None if self.samples is None else [int(v) for v in self.samples]
+        d["weak_evidence"] = bool(self.weak_evidence)
         return d
 
 
@@ -215,5 +229,6 @@ def diagnose(record, *, weights=None):
         fs, fd, fs_std, fd_std = fit.fs, fit.fd, fit.fs_std, fit.fd_std
     elif verdict is False:
         fs = fd = fs_std = fd_std = 0.0
+    weak = verdict is True and fit.improvement < WEAK_IMPROVEMENT
     return Diagnosis(record.name, bool(osc.oscillating), verdict, score, fs, fd,
-                     fs_std, fd_std, fit.fit, feats, fit, q, record.ts, samples)
+                     fs_std, fd_std, fit.fit, feats, fit, q, record.ts, samples, weak)
