@@ -127,6 +127,12 @@ def simulate_loop(tau, theta, fs, fd, snr=20.0, n=3000, ts=1.0, gain=1.5,
                       source=f"fs={float(fs)},fd={float(fd)}")
 
 
+def _draw_loop(rng):
+    """Time constant, dead time, SNR and tuning factor of one random loop."""
+    return dict(tau=rng.uniform(15, 80), theta=rng.uniform(2, 15), snr=rng.uniform(8, 40),
+                detune=rng.uniform(0.6, 1.2))
+
+
 def random_loops(count, seed=0, sticky_fraction=0.5, fs_range=(1.0, 8.0)):
     """Random loops over the ranges of the diagnosis benchmark.
 
@@ -154,8 +160,7 @@ def random_loops(count, seed=0, sticky_fraction=0.5, fs_range=(1.0, 8.0)):
         sticky = rng.uniform() < sticky_fraction
         fs = float(rng.uniform(*fs_range)) if sticky else 0.0
         fd = float(rng.uniform(0, fs)) if sticky else 0.0
-        rec = simulate_loop(tau=rng.uniform(15, 80), theta=rng.uniform(2, 15), fs=fs,
-                            fd=fd, snr=rng.uniform(8, 40), detune=rng.uniform(0.6, 1.2),
+        rec = simulate_loop(fs=fs, fd=fd, **_draw_loop(rng),
                             seed=int(rng.integers(2**31)), name=f"sim{i:03d}")
         out.append((rec, fs, fd))
     return out
@@ -171,10 +176,8 @@ def disturbed_loops(count, seed=0):
 
     Parameters
     ----------
-    count : int
-        Number of loops.
-    seed : int, default 0
-        Seed of every draw.
+    count, seed : int
+        Number of loops, and the seed of every draw (default 0).
 
     Returns
     -------
@@ -189,11 +192,11 @@ def disturbed_loops(count, seed=0):
     rng = np.random.default_rng(seed)
     out = []
     for i in range(count):
-        tau, theta = rng.uniform(15, 80), rng.uniform(2, 15)
+        loop = _draw_loop(rng)
         shape = OSCILLATION_SHAPES[i % 2]
-        rec = simulate_loop(tau=tau, theta=theta, fs=0.0, fd=0.0, snr=rng.uniform(8, 40),
-                            detune=rng.uniform(0.6, 1.2),
-                            oscillation=(rng.uniform(1, 4), rng.uniform(3, 12) * (tau + theta)),
+        amplitude = rng.uniform(1, 4)
+        period = (loop["tau"] + loop["theta"]) * rng.uniform(3, 12)
+        rec = simulate_loop(fs=0.0, fd=0.0, **loop, oscillation=(amplitude, period),
                             oscillation_shape=shape, seed=int(rng.integers(2**31)),
                             name=f"dist{i:03d}")
         out.append((rec, shape))
