@@ -229,6 +229,13 @@ UNCERTAINTY_LEVEL = 20.0
 NOISE_C = (0.0, 0.3, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98)
 
 
+#: Bytes of one block of valve-position rows (and of each array filtered from it). The
+#: likely cause of the difference: over 32 MiB, glibc's allocator maps every array
+#: afresh and its pages fault in again at each call. Blocks of 2000 rows of a
+#: 3000-sample loop (48 MB), the size before, took 1.11 times as long per fit, with
+#: the same bits (benchmarks/diagnosis_blocks.py).
+CHUNK_BYTES = 2 ** 24
+
 #: Starts of the valve tried by the dense stage, in units of fS from the first OP.
 START_OFFSETS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
@@ -244,9 +251,10 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
             c.reshape(len(FS), -1).min(axis=1)
 
     def valves(FS, FD, T):
-        """Valve positions of every (fS, fD, start) row, 2000 rows at a time."""
-        for i in range(0, len(FS), 2000):
-            s = slice(i, i + 2000)
+        """Valve positions of every (fS, fD, start) row, CHUNK_BYTES at a time."""
+        rows = max(1, CHUNK_BYTES // (8 * len(op)))
+        for i in range(0, len(FS), rows):
+            s = slice(i, i + rows)
             yield he_positions(op, FS[s], FD[s], op[0] + T[s] * FS[s])
 
     def search(FS, FD, T, P, D):
