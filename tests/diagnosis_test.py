@@ -148,7 +148,8 @@ def test_an_external_oscillation_enters_pv_and_leaves_the_other_draws(shape):
     ({"oscillation": (np.nan, 300.0)}, "amplitude must be finite and >= 0"),
     ({"oscillation": (1.0, 2.0)}, "period must be finite and over two sample times"),
     ({"oscillation": (1.0, 300.0), "oscillation_shape": "triangle"},
-     "oscillation_shape must be one of")])
+     "oscillation_shape must be one of"),
+    ({"oscillation": 3.0}, r"oscillation must be \(amplitude, period\)")])
 def test_bad_oscillations_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         simulate_loop(30.0, 5.0, 0.0, 0.0, **kwargs)

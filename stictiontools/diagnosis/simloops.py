@@ -115,6 +115,8 @@ def simulate_loop(tau, theta, fs, fd, snr=20.0, n=3000, ts=1.0, gain=1.5,
     load = lfilter([1.0], [1, -b], rng.normal(size=n + 500))[500:]
     load *= load_std / (np.std(load) or 1.0)
     if oscillation is not None:
+        if np.ndim(oscillation) != 1 or len(oscillation) != 2:
+            raise ValueError(f"oscillation must be (amplitude, period) (got {oscillation!r})")
         amplitude, period = (float(v) for v in oscillation)
         load = load + _external(n, ts, amplitude, period, oscillation_shape,
                                 np.random.default_rng([seed, 1]))
