@@ -97,12 +97,12 @@ def _disturbed_report(n, seed, jobs):
     res = _run([r for r, _ in loops], jobs)
     out = {}
     for shape in sorted({s for _, s in loops}):
-        pred = [d.stiction for (d, _, _), (_, s) in zip(res, loops) if s == shape]
-        weak = [d.weak_evidence for (d, _, _), (_, s) in zip(res, loops) if s == shape]
-        out[shape] = {"loops": len(pred), "no stiction": sum(p is False for p in pred),
-                      "stiction": sum(p is True for p in pred),
-                      "undetermined": sum(p is None for p in pred),
-                      "stiction_weak_evidence": sum(weak)}
+        found = [d for (d, _, _), (_, s) in zip(res, loops) if s == shape]
+        out[shape] = {"loops": len(found),
+                      "no stiction": sum(d.stiction is False for d in found),
+                      "stiction": sum(d.stiction is True for d in found),
+                      "undetermined": sum(d.stiction is None for d in found),
+                      "stiction_weak_evidence": sum(d.weak_evidence for d in found)}
     right = sum(v["no stiction"] for v in out.values())
     print(f"healthy loops with an external oscillation, seed {seed}: {right}/{len(loops)} "
           f"right; " + "; ".join(f"{k}: {v['stiction']} false alarms ("
@@ -124,6 +124,7 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    seeds = [int(v) for v in str(args.seed).split(",")]
     report = {"blas_threads_per_worker": 1, "jobs": args.jobs}
 
     if args.isdb:
@@ -156,7 +157,6 @@ def main(argv=None):
         print(f"Pisa: {sum(d.stiction is True for d, _, _ in res)}/{len(files)} stiction; "
               f"fS = {np.round(fs, 2).tolist()}, CV {cv}")
     if args.sim:
-        seeds = [int(v) for v in str(args.seed).split(",")]
         per_seed = {seed: _sim_report(args.sim, seed, args.jobs) for seed in seeds}
         report["sim"] = per_seed[seeds[0]]
         if len(seeds) > 1:
@@ -169,7 +169,6 @@ def main(argv=None):
                   f"{counts['quantified_within_tolerance']}/{counts['sticky']}, healthy "
                   f"fS = 0 {counts['healthy_fs_zero']}/{counts['healthy']}")
     if args.disturbed:
-        seeds = [int(v) for v in str(args.seed).split(",")]
         report["disturbed"] = {seed: _disturbed_report(args.disturbed, seed, args.jobs)
                                for seed in seeds}
         if len(seeds) > 1:

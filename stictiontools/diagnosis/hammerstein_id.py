@@ -252,7 +252,7 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
 
     def valves(FS, FD, T):
         """Valve positions of every (fS, fD, start) row, CHUNK_BYTES at a time."""
-        rows = max(1, CHUNK_BYTES // (8 * len(op)))
+        rows = max(1, CHUNK_BYTES // (op.itemsize * len(op)))
         for i in range(0, len(FS), rows):
             s = slice(i, i + rows)
             yield he_positions(op, FS[s], FD[s], op[0] + T[s] * FS[s])
