@@ -364,9 +364,9 @@ def _identify(op, pv, pres, poles, delays, fs_max, n_fs, n_fd, n_dense, n_top, s
             out = np.full(len(FS), _bias_cost(win))
             done = 0
             for x in valves(FS, FD, T):
-                live, rows = _live_rows(x)
+                live, z = _live_rows(x)
                 if len(live):
-                    out[done + live] = _ls(held(rows), win)[0].min(axis=1)
+                    out[done + live] = _ls(held(z), win)[0].min(axis=1)
                 done += len(x)
             return out
 
