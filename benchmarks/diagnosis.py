@@ -68,10 +68,12 @@ def _sim_report(n, seed, jobs):
           for (d, _, _), (_, fs, fd) in zip(res, loops) if fs > 0]
     healthy_zero = [d.fs == 0.0 for (d, _, _), (_, fs, _) in zip(res, loops) if fs == 0]
     weak = sum(d.weak_evidence for (d, _, _), (_, fs, _) in zip(res, loops) if fs > 0)
+    alone = sum(d.evidence_alone for d, _, _ in res)
     t3000 = [t for _, t, _ in res]
     print(f"simulated, seed {seed}: detection accuracy {np.mean(right):.3f}; fS, fD "
           f"within tolerance on {np.mean(ok):.3f} of sticky loops; healthy fS = 0 on "
           f"{np.mean(healthy_zero):.3f}; {weak} sticky loops found with weak evidence; "
+          f"{alone} loops called sticky by the evidence alone; "
           f"time per 3000-sample loop median "
           f"{np.median(t3000):.2f} s, max {np.max(t3000):.2f} s (1 BLAS thread)")
     return {"loops": len(loops), "seed": seed,
@@ -83,7 +85,8 @@ def _sim_report(n, seed, jobs):
                        "sticky": len(ok), "quantified_within_tolerance": int(sum(ok)),
                        "healthy": len(healthy_zero),
                        "healthy_fs_zero": int(sum(healthy_zero)),
-                       "found_with_weak_evidence": int(weak)},
+                       "found_with_weak_evidence": int(weak),
+                       "stiction_by_evidence_alone": int(alone)},
             "time_per_3000_samples_s": {"median": float(np.median(t3000)),
                                         "max": float(np.max(t3000))}}
 
@@ -98,7 +101,8 @@ def _disturbed_report(n, seed, jobs):
                       "no stiction": sum(d.stiction is False for d in found),
                       "stiction": sum(d.stiction is True for d in found),
                       "undetermined": sum(d.stiction is None for d in found),
-                      "stiction_weak_evidence": sum(d.weak_evidence for d in found)}
+                      "stiction_weak_evidence": sum(d.weak_evidence for d in found),
+                      "stiction_by_evidence_alone": sum(d.evidence_alone for d in found)}
     right = sum(v["no stiction"] for v in out.values())
     print(f"healthy loops with an external oscillation, seed {seed}: {right}/{len(loops)} "
           f"right; " + "; ".join(f"{k}: {v['stiction']} false alarms ("
@@ -171,7 +175,7 @@ def main(argv=None):
             pooled = {k: sum(r["by_shape"][s][k] for r in report["disturbed"].values()
                              for s in r["by_shape"])
                       for k in ("loops", "no stiction", "stiction", "undetermined",
-                                "stiction_weak_evidence")}
+                                "stiction_weak_evidence", "stiction_by_evidence_alone")}
             report["disturbed_pooled"] = pooled
             print(f"seeds {args.seed}, external oscillation: {pooled['no stiction']}/"
                   f"{pooled['loops']} right, {pooled['stiction']} false alarms ("

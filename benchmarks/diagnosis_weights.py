@@ -6,9 +6,12 @@ ISDB loops and on simulated loops, and report leave-one-out accuracy on ISDB.
 A class-balanced logistic regression with a small L2 penalty on the features of
 ``stictiontools.diagnosis.features``; the printed dict is what verdict.py holds. The
 simulated loops are random_loops(sim, seed) of each seed (default 7, 13 and 17: 300
-loops; the benchmark's seed 11 is never trained on). Also printed: each seed's
-accuracy when it is left out of the training, and how often the sign of the score
-was right on the training loops inside the undetermined band.
+loops; the benchmark's seed 11 is never trained on). Also printed: the level of
+EVIDENCE_ALONE (the largest log(1 + evidence) of a healthy training loop the score does
+not call sticky, rounded up to a tenth), each seed's accuracy when it is left out of
+the training, and how often the sign of the score was right on the training loops
+inside the undetermined band. Every accuracy is the verdict's: the score, and the
+evidence alone over the level fixed on the same training loops.
 """
 import argparse
 import csv
@@ -47,9 +50,24 @@ def fit(X, y, lam=0.1):
     return minimize(loss, np.zeros(X.shape[1] + 1), method="BFGS").x
 
 
-def predict(w, X, band=UNDETERMINED_BAND):
+def predict(w, X, band=UNDETERMINED_BAND, level=np.inf):
     p = score(w, X)
-    return np.where(p > 0.5 + band, 1, np.where(p < 0.5 - band, 0, -1))
+    by_score = np.where(p > 0.5 + band, 1, np.where(p < 0.5 - band, 0, -1))
+    return np.where(X[:, KEYS.index("evidence")] > level, 1, by_score)
+
+
+def evidence_level(w, X, y):
+    """The largest evidence feature of a healthy loop of (X, y) that the score of w
+    does not call sticky, and that rounded up to a tenth (EVIDENCE_ALONE)."""
+    passed = (y == 0) & (predict(w, X) != 1)
+    top = float(X[passed, KEYS.index("evidence")].max())
+    return top, float(np.ceil(10 * top) / 10)
+
+
+def fit_verdict(X, y):
+    """Weights and evidence level fitted on (X, y): the verdict's predict arguments."""
+    w = fit(X, y)
+    return w, evidence_level(w, X, y)[1]
 
 
 def balanced(pred, y):
@@ -75,19 +93,24 @@ def main(argv=None):
     source = np.r_[np.full(len(names), -1), [seed for seed, _ in sims]]
     ni = len(names)
     w = fit(X, y)
-    loo = np.array([predict(fit(np.delete(X, i, 0), np.delete(y, i)), X[i:i + 1])[0]
-                    for i in range(ni)])
-    left_out = {}
-    for seed in seeds:
-        out = source == seed
-        left_out[seed] = float(np.mean(predict(fit(X[~out], y[~out]), X[out]) == y[out]))
+    top, level = evidence_level(w, X, y)
+
+    def held_out(out):
+        """The verdict on the loops of mask `out`, fitted on all the others."""
+        w_, level_ = fit_verdict(X[~out], y[~out])
+        return predict(w_, X[out], level=level_)
+
+    loo = np.array([held_out(np.arange(len(y)) == i)[0] for i in range(ni)])
+    left_out = {seed: float(np.mean(held_out(source == seed) == y[source == seed]))
+                for seed in seeds}
     p = score(w, X)
     band = np.abs(p - 0.5) < UNDETERMINED_BAND
     out = {"weights": {"bias": round(float(w[0]), 3),
                        **{k: round(float(v), 3) for k, v in zip(KEYS, w[1:])}},
-           "isdb_balanced_accuracy": balanced(predict(w, X[:ni]), y[:ni]),
+           "evidence_alone": {"largest_passed": round(top, 3), "level": level},
+           "isdb_balanced_accuracy": balanced(predict(w, X[:ni], level=level), y[:ni]),
            "isdb_loo_balanced_accuracy": balanced(loo, y[:ni]),
-           "sim_accuracy": float(np.mean(predict(w, X[ni:]) == y[ni:])),
+           "sim_accuracy": float(np.mean(predict(w, X[ni:], level=level) == y[ni:])),
            "sim_accuracy_seed_left_out": left_out,
            "band_loops": int(band.sum()),
            "band_sign_right": int(np.sum((p[band] > 0.5) == (y[band] == 1)))}

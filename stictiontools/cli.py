@@ -163,9 +163,11 @@ def _diagnose(args):
             part = f", samples {r.samples[0]}-{r.samples[1]}" if r.samples[0] else ""
             weak = ("  weak evidence: an oscillation from outside the loop looks alike"
                     if r.weak_evidence else "")
+            alone = ("  decided by the evidence alone (the score says less)"
+                     if r.evidence_alone else "")
             print(f"{r.loop}: {verdict[r.stiction]} (score {r.score:.2f}, "
                   f"{'oscillating' if r.oscillating else 'not oscillating'}{part}){fr}"
-                  f"{weak}")
+                  f"{weak}{alone}")
     if errors:
         raise ValueError(f"{len(errors)} of {len(errors) + len(results)} files could not "
                          f"be diagnosed")

@@ -58,3 +58,20 @@ def test_diagnosis_search_counts_against_the_defaults(capsys):
     assert base["config"] == {} and coarse["config"] == {"n_dense": 0}
     assert base["loops"] == coarse["loops"] >= 1 and base["time_ratio"] == 1.0
     assert 0 <= coarse["within"] <= coarse["loops"] and coarse["time_ratio"] > 0
+
+
+def test_evidence_level_is_the_largest_healthy_loop_the_score_passes():
+    bench = load("diagnosis_weights")
+    k = bench.KEYS.index("evidence")
+    w = np.zeros(len(bench.KEYS) + 1)
+    w[1 + k] = 1.0
+    w[0] = -4.0                     # the score calls a loop sticky from evidence 4.05
+    X = np.zeros((5, len(bench.KEYS)))
+    X[:, k] = [2.0, 3.14, 3.85, 5.0, 4.5]
+    y = np.array([0, 0, 0, 0, 1])   # 5.0: a healthy loop the score flags already
+    assert bench.predict(w, X).tolist() == [0, 0, -1, 1, 1]
+    top, level = bench.evidence_level(w, X, y)
+    assert top == 3.85 and level == 3.9
+    # over the level the evidence decides alone, whatever the score
+    X[0, k] = 3.91
+    assert bench.predict(w, X, level=level).tolist() == [1, 0, -1, 1, 1]

@@ -7,11 +7,12 @@ import pytest
 
 from stictiontools import HeStiction
 from stictiontools.cli import main
-from stictiontools.diagnosis import (WEAK_IMPROVEMENT, WEIGHTS, LoopRecord,
-                                     curve_fit_index, detect_oscillation, diagnose,
-                                     disturbed_loops, fit_hammerstein, he_positions,
-                                     horch_index, read_csv, simulate_loop,
-                                     within_tolerance)
+from stictiontools.diagnosis import (EVIDENCE_ALONE, WEAK_IMPROVEMENT, WEIGHTS,
+                                     LoopRecord, curve_fit_index, detect_oscillation,
+                                     diagnose, disturbed_loops, fit_hammerstein,
+                                     he_positions, horch_index, random_loops, read_csv,
+                                     simulate_loop, within_tolerance)
+from stictiontools.diagnosis.verdict import UNDETERMINED_BAND
 
 
 def write_csv(path, rec, delim=",", header=("Time", "PV", "OP", "SP"), extra=False):
@@ -303,8 +304,31 @@ def test_a_flagged_external_oscillation_is_marked_weak_evidence(
     assert "weak evidence: an oscillation from outside the loop" in capsys.readouterr().out
 
 
+def test_a_quiet_sticky_loop_is_decided_by_the_evidence_alone(
+        tmp_path, capsys, sticky_diagnosis, healthy_diagnosis):
+    # no oscillation, a valve that jumps (fS 1.27, fD 0.15): the shape indices say
+    # nothing and the score calls it healthy, but no healthy loop's valve law explains
+    # as much
+    rec, fs, fd = random_loops(19, seed=11)[18]
+    d = diagnose(rec)
+    assert not d.oscillating and d.score < 0.5 - UNDETERMINED_BAND
+    assert d.indices["evidence"] > EVIDENCE_ALONE
+    assert d.stiction is True and d.evidence_alone and d.to_dict()["evidence_alone"]
+    assert within_tolerance(d.fs, d.fd, fs, fd)
+    assert diagnose(rec, evidence_alone=np.inf).stiction is False
+    assert sticky_diagnosis.stiction and not sticky_diagnosis.evidence_alone
+    assert healthy_diagnosis.indices["evidence"] < EVIDENCE_ALONE
+    assert not healthy_diagnosis.evidence_alone
+    for bad in (np.nan, None, "3.2"):
+        with pytest.raises(ValueError, match="evidence_alone must be a number"):
+            diagnose(rec, evidence_alone=bad)
+    assert main(["diagnose", str(write_csv(tmp_path / "q.csv", rec)), "--no-progress"]) == 0
+    assert "decided by the evidence alone" in capsys.readouterr().out
+
+
 def test_an_undetermined_diagnosis_has_no_friction_but_its_model_has(sticky):
-    d = diagnose(sticky, weights={"bias": 0.0})     # score 0.5: undetermined
+    # score 0.5, and the evidence may not decide alone: undetermined
+    d = diagnose(sticky, weights={"bias": 0.0}, evidence_alone=np.inf)
     assert d.stiction is None and d.score == 0.5 and d.fs is None and d.fd is None
     with pytest.raises(ValueError, match="undetermined.*pass its .model"):
         HeStiction.from_diagnosis(d)

@@ -10,11 +10,12 @@ from .records import (LoopRecord, read_csv, read_isdb, loop_files, MIN_SAMPLES,
 from .oscillation import Oscillation, detect_oscillation, acf
 from .detection import horch_index, curve_fit_index
 from .hammerstein_id import HammersteinFit, fit_hammerstein, he_positions
-from .verdict import Diagnosis, diagnose, features, WEIGHTS, WEAK_IMPROVEMENT
+from .verdict import (Diagnosis, diagnose, features, WEIGHTS, WEAK_IMPROVEMENT,
+                      EVIDENCE_ALONE)
 from .simloops import simulate_loop, random_loops, disturbed_loops, within_tolerance
 
 __all__ = ["LoopRecord", "read_csv", "read_isdb", "loop_files", "MIN_SAMPLES", "GAP_STEPS",
            "Oscillation", "detect_oscillation", "acf", "horch_index", "curve_fit_index",
            "HammersteinFit", "fit_hammerstein", "he_positions", "Diagnosis", "diagnose",
-           "features", "WEIGHTS", "WEAK_IMPROVEMENT", "simulate_loop", "random_loops",
-           "disturbed_loops", "within_tolerance"]
+           "features", "WEIGHTS", "WEAK_IMPROVEMENT", "EVIDENCE_ALONE", "simulate_loop",
+           "random_loops", "disturbed_loops", "within_tolerance"]

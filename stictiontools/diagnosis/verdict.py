@@ -2,7 +2,8 @@
 the Hammerstein identification of He's law (4); the diagnosis result and ``diagnose``.
 
 The indices are combined by a fixed logistic score (coefficients in ``WEIGHTS``, fitted
-once on the ISDB loops and on simulated loops, never per loop; docs/diagnosis.md).
+once on the ISDB loops and on simulated loops, never per loop; docs/diagnosis.md); an
+identification whose evidence no healthy training loop reaches decides on its own.
 """
 from dataclasses import dataclass, asdict
 
@@ -14,7 +15,7 @@ from .oscillation import detect_oscillation, Oscillation
 from .records import LoopRecord
 
 __all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
-           "MAX_SAMPLES", "WEAK_IMPROVEMENT"]
+           "EVIDENCE_ALONE", "MAX_SAMPLES", "WEAK_IMPROVEMENT"]
 
 #: Records longer than this (after decimation) are cut to their last MAX_SAMPLES.
 MAX_SAMPLES = 4000
@@ -26,6 +27,16 @@ WEIGHTS = {"bias": -5.506, "evidence": 0.643, "improvement": -3.018, "horch": 1.
 
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
+
+#: A loop whose log(1 + evidence) exceeds this is sticky whatever its score. The shape
+#: indices say nothing of a quiet loop (no oscillation, a valve that jumps: a small fS
+#: and a slow load), and the score's weights, pulled by ISDB's quiet false alarms,
+#: then leave it below 0.5 even when the valve law explains far more than chance. The
+#: level: the largest log(1 + evidence) of a healthy training loop that the score does
+#: not call sticky (ISDB's MET3, 3.12), rounded up to a tenth
+#: (benchmarks/diagnosis_weights.py); every healthy training loop above it is a false
+#: alarm of the score already, so on the training loops it flags no new healthy loop.
+EVIDENCE_ALONE = 3.2
 
 #: A stiction verdict whose valve law lowers the one-step prediction error by less than
 #: this factor is marked ``weak_evidence``: an oscillation from outside the loop gets a
@@ -68,6 +79,10 @@ class Diagnosis:
     samples : (int, int)
         The record samples analysed, start and stop (the last ``MAX_SAMPLES`` after
         decimation of the longest run between gaps in time).
+    evidence_alone : bool
+        A stiction verdict that the evidence decided alone (log(1 + evidence) over
+        ``EVIDENCE_ALONE``) where the score would not: the score is below
+        0.5 + ``UNDETERMINED_BAND``.
     weak_evidence : bool
         A stiction verdict whose valve law lowers the prediction error by less than
         ``WEAK_IMPROVEMENT`` (1 %): the shape of the loop carries it, and an
@@ -91,6 +106,12 @@ class Diagnosis:
     samples: tuple = None
 
     @property
+    def evidence_alone(self):
+        """A stiction verdict the evidence decided where the score would not (see the
+        class's attributes)."""
+        return self.stiction is True and self.score < 0.5 + UNDETERMINED_BAND
+
+    @property
     def weak_evidence(self):
         """A stiction verdict whose valve law lowers the prediction error by less than
         ``WEAK_IMPROVEMENT`` (see the class's attributes)."""
@@ -108,6 +129,7 @@ class Diagnosis:
         d["decimation"] = self.decimation
         d["samples"] = None if self.samples is None else [int(v) for v in self.samples]
         d["weak_evidence"] = bool(self.weak_evidence)
+        d["evidence_alone"] = bool(self.evidence_alone)
         return d
 
 
@@ -195,8 +217,12 @@ def _score(feats, weights=None):
     return float(1.0 / (1.0 + np.exp(-z)))
 
 
-def diagnose(record, *, weights=None):
+def diagnose(record, *, weights=None, evidence_alone=EVIDENCE_ALONE):
     """Diagnose valve stiction in one loop record.
+
+    The verdict is stiction when the score is at least 0.5 + ``UNDETERMINED_BAND`` or
+    the feature ``evidence``, log(1 + evidence), is over `evidence_alone`; no stiction
+    when the score is at most 0.5 - ``UNDETERMINED_BAND``; undetermined between.
 
     Parameters
     ----------
@@ -204,6 +230,9 @@ def diagnose(record, *, weights=None):
         The loop (see :func:`read_csv`).
     weights : dict, optional
         Logistic weights (default :data:`WEIGHTS`).
+    evidence_alone : float, default EVIDENCE_ALONE
+        The log(1 + evidence) that decides stiction alone (``np.inf``: the score
+        alone decides).
 
     Returns
     -------
@@ -212,7 +241,8 @@ def diagnose(record, *, weights=None):
     Raises
     ------
     ValueError
-        OP constant in the analysed samples (naming the record).
+        OP constant in the analysed samples (naming the record), or `evidence_alone`
+        NaN.
 
     Examples
     --------
@@ -223,9 +253,14 @@ def diagnose(record, *, weights=None):
     """
     if not isinstance(record, LoopRecord):
         raise TypeError(f"record must be a LoopRecord (got {type(record).__name__})")
+    if not isinstance(evidence_alone, (int, float, np.number)) or np.isnan(evidence_alone):
+        raise ValueError(f"evidence_alone must be a number (np.inf: the score alone "
+                         f"decides), not {evidence_alone!r}")
     feats, fit, osc, q, samples = features(record)
     score = _score(feats, weights)
-    if abs(score - 0.5) < UNDETERMINED_BAND:
+    if feats["evidence"] > evidence_alone:
+        verdict = True
+    elif abs(score - 0.5) < UNDETERMINED_BAND:
         verdict = None
     else:
         verdict = bool(score > 0.5)
