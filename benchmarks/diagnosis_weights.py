@@ -7,8 +7,8 @@ A class-balanced logistic regression with a small L2 penalty on the features of
 ``stictiontools.diagnosis.features``; the printed dict is what verdict.py holds. The
 simulated loops are random_loops(sim, seed) of each seed (default 7, 13 and 17: 300
 loops; the benchmark's seed 11 is never trained on). Also printed: the level of
-EVIDENCE_ALONE (the largest log(1 + evidence) of a healthy training loop the score does
-not call sticky, rounded up to a tenth), each seed's accuracy when it is left out of
+EVIDENCE_ALONE (the largest log(1 + evidence) of a healthy training loop without a
+regular oscillation that the score does not call sticky, rounded up to a tenth), each seed's accuracy when it is left out of
 the training, and how often the sign of the score was right on the training loops
 inside the undetermined band. Every accuracy is the verdict's: the score, and the
 evidence alone over the level fixed on the same training loops.
@@ -53,13 +53,19 @@ def fit(X, y, lam=0.1):
 def predict(w, X, band=UNDETERMINED_BAND, level=np.inf):
     p = score(w, X)
     by_score = np.where(p > 0.5 + band, 1, np.where(p < 0.5 - band, 0, -1))
-    return np.where(X[:, KEYS.index("evidence")] > level, 1, by_score)
+    return np.where(_quiet(X) & (X[:, KEYS.index("evidence")] > level), 1, by_score)
+
+
+def _quiet(X):
+    """The rows without a regular oscillation, where the evidence may decide alone."""
+    return X[:, KEYS.index("regular")] == 0
 
 
 def evidence_level(w, X, y):
-    """The largest evidence feature of a healthy loop of (X, y) that the score of w
-    does not call sticky, and that rounded up to a tenth (EVIDENCE_ALONE)."""
-    passed = (y == 0) & (predict(w, X) != 1)
+    """The largest evidence feature of a healthy loop of (X, y) without a regular
+    oscillation that the score of w does not call sticky, and that rounded up to a
+    tenth (EVIDENCE_ALONE)."""
+    passed = (y == 0) & _quiet(X) & (predict(w, X) != 1)
     top = float(X[passed, KEYS.index("evidence")].max())
     return top, float(np.ceil(10 * top) / 10)
 

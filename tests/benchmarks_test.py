@@ -72,6 +72,11 @@ def test_evidence_level_is_the_largest_healthy_loop_the_score_passes():
     assert bench.predict(w, X).tolist() == [0, 0, -1, 1, 1]
     top, level = bench.evidence_level(w, X, y)
     assert top == 3.85 and level == 3.9
-    # over the level the evidence decides alone, whatever the score
+    # over the level the evidence decides alone, whatever the score, unless the loop
+    # oscillates (then the score decides, and the level ignores it)
     X[0, k] = 3.91
     assert bench.predict(w, X, level=level).tolist() == [1, 0, -1, 1, 1]
+    X[0, bench.KEYS.index("regular")] = 1.0
+    assert bench.predict(w, X, level=level)[0] == -1      # the score: 0.48
+    X[2, bench.KEYS.index("regular")] = 1.0
+    assert bench.evidence_level(w, X, y) == (3.14, 3.2)

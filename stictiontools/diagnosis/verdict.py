@@ -28,14 +28,15 @@ WEIGHTS = {"bias": -5.506, "evidence": 0.643, "improvement": -3.018, "horch": 1.
 #: A score within this distance of 0.5 is "undetermined".
 UNDETERMINED_BAND = 0.05
 
-#: A loop whose log(1 + evidence) exceeds this is sticky whatever its score. The shape
-#: indices say nothing of a quiet loop (no oscillation, a valve that jumps: a small fS
-#: and a slow load), and the score's weights, pulled by ISDB's quiet false alarms,
-#: then leave it below 0.5 even when the valve law explains far more than chance. The
-#: level: the largest log(1 + evidence) of a healthy training loop that the score does
-#: not call sticky (ISDB's MET3, 3.12), rounded up to a tenth
-#: (benchmarks/diagnosis_weights.py); every healthy training loop above it is a false
-#: alarm of the score already, so on the training loops it flags no new healthy loop.
+#: A loop without a regular oscillation whose log(1 + evidence) exceeds this is sticky
+#: whatever its score. The shape indices say nothing of such a quiet loop (a valve that
+#: jumps, a small fS and a slow load), and the score's weights, pulled by ISDB's quiet
+#: false alarms, then leave it below 0.5 even when the valve law explains far more
+#: than chance; an oscillating loop's shape speaks, and the score decides it. The
+#: level: the largest log(1 + evidence) of a healthy, non-oscillating training loop
+#: that the score does not call sticky (ISDB's MET3, 3.12), rounded up to a tenth
+#: (benchmarks/diagnosis_weights.py); every such loop above it is a false alarm of the
+#: score already, so on the training loops it flags no new healthy loop.
 EVIDENCE_ALONE = 3.2
 
 #: A stiction verdict whose valve law lowers the one-step prediction error by less than
@@ -80,9 +81,9 @@ class Diagnosis:
         The record samples analysed, start and stop (the last ``MAX_SAMPLES`` after
         decimation of the longest run between gaps in time).
     evidence_alone : bool
-        A stiction verdict that the evidence decided alone (log(1 + evidence) over
-        ``EVIDENCE_ALONE``) where the score would not: the score is below
-        0.5 + ``UNDETERMINED_BAND``.
+        A stiction verdict that the evidence decided alone (no regular oscillation,
+        log(1 + evidence) over ``EVIDENCE_ALONE``) where the score would not: the
+        score is below 0.5 + ``UNDETERMINED_BAND``.
     weak_evidence : bool
         A stiction verdict whose valve law lowers the prediction error by less than
         ``WEAK_IMPROVEMENT`` (1 %): the shape of the loop carries it, and an
@@ -220,9 +221,10 @@ def _score(feats, weights=None):
 def diagnose(record, *, weights=None, evidence_alone=EVIDENCE_ALONE):
     """Diagnose valve stiction in one loop record.
 
-    The verdict is stiction when the score is at least 0.5 + ``UNDETERMINED_BAND`` or
-    the feature ``evidence``, log(1 + evidence), is over `evidence_alone`; no stiction
-    when the score is at most 0.5 - ``UNDETERMINED_BAND``; undetermined between.
+    The verdict is stiction when the score is at least 0.5 + ``UNDETERMINED_BAND``, or
+    when the loop has no regular oscillation and the feature ``evidence``, log(1 +
+    evidence), is over `evidence_alone`; no stiction when the score is at most
+    0.5 - ``UNDETERMINED_BAND``; undetermined between.
 
     Parameters
     ----------
@@ -231,8 +233,8 @@ def diagnose(record, *, weights=None, evidence_alone=EVIDENCE_ALONE):
     weights : dict, optional
         Logistic weights (default :data:`WEIGHTS`).
     evidence_alone : float, default EVIDENCE_ALONE
-        The log(1 + evidence) that decides stiction alone (``np.inf``: the score
-        alone decides).
+        The log(1 + evidence) that decides stiction alone in a loop without a regular
+        oscillation (``np.inf``: the score alone decides).
 
     Returns
     -------
@@ -258,7 +260,7 @@ def diagnose(record, *, weights=None, evidence_alone=EVIDENCE_ALONE):
                          f"decides), not {evidence_alone!r}")
     feats, fit, osc, q, samples = features(record)
     score = _score(feats, weights)
-    if feats["evidence"] > evidence_alone:
+    if feats["evidence"] > evidence_alone and not osc.oscillating:
         verdict = True
     elif abs(score - 0.5) < UNDETERMINED_BAND:
         verdict = None
