@@ -8,10 +8,11 @@ A class-balanced logistic regression with a small L2 penalty on the features of
 simulated loops are random_loops(sim, seed) of each seed (default 7, 13 and 17: 300
 loops; the benchmark's seed 11 is never trained on). Also printed: the level of
 EVIDENCE_ALONE (the largest log(1 + evidence) of a healthy training loop without a
-regular oscillation that the score does not call sticky, rounded up to a tenth), each seed's accuracy when it is left out of
-the training, and how often the sign of the score was right on the training loops
-inside the undetermined band. Every accuracy is the verdict's: the score, and the
-evidence alone over the level fixed on the same training loops.
+regular oscillation that the score does not call sticky, rounded up to a tenth), each
+seed's accuracy when it is left out of the training, and how often the sign of the
+score was right on the training loops inside the undetermined band. Every accuracy is
+the verdict's (verdict_code): the score, and the evidence alone over the level fixed
+on the same training loops.
 """
 import argparse
 import csv
@@ -24,7 +25,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from stictiontools.diagnosis import WEIGHTS, features, random_loops, read_csv
-from stictiontools.diagnosis.verdict import UNDETERMINED_BAND
+from stictiontools.diagnosis.verdict import UNDETERMINED_BAND, verdict_code
 
 KEYS = [k for k in WEIGHTS if k != "bias"]
 
@@ -50,10 +51,9 @@ def fit(X, y, lam=0.1):
     return minimize(loss, np.zeros(X.shape[1] + 1), method="BFGS").x
 
 
-def predict(w, X, band=UNDETERMINED_BAND, level=np.inf):
-    p = score(w, X)
-    by_score = np.where(p > 0.5 + band, 1, np.where(p < 0.5 - band, 0, -1))
-    return np.where(_quiet(X) & (X[:, KEYS.index("evidence")] > level), 1, by_score)
+def predict(w, X, level=np.inf):
+    """The verdict (1, 0, -1) of weights w and evidence level on the feature rows X."""
+    return verdict_code(score(w, X), X[:, KEYS.index("evidence")], ~_quiet(X), level)
 
 
 def _quiet(X):

@@ -14,8 +14,8 @@ from .hammerstein_id import fit_hammerstein, HammersteinFit, op_span
 from .oscillation import detect_oscillation, Oscillation
 from .records import LoopRecord
 
-__all__ = ["Diagnosis", "diagnose", "features", "WEIGHTS", "UNDETERMINED_BAND",
-           "EVIDENCE_ALONE", "MAX_SAMPLES", "WEAK_IMPROVEMENT"]
+__all__ = ["Diagnosis", "diagnose", "features", "verdict_code", "WEIGHTS",
+           "UNDETERMINED_BAND", "EVIDENCE_ALONE", "MAX_SAMPLES", "WEAK_IMPROVEMENT"]
 
 #: Records longer than this (after decimation) are cut to their last MAX_SAMPLES.
 MAX_SAMPLES = 4000
@@ -218,13 +218,33 @@ def _score(feats, weights=None):
     return float(1.0 / (1.0 + np.exp(-z)))
 
 
+def verdict_code(score, evidence, oscillating, evidence_alone=EVIDENCE_ALONE):
+    """The verdict's rule, elementwise: 1 stiction, 0 no stiction, -1 undetermined.
+
+    Stiction when the score is at least 0.5 + ``UNDETERMINED_BAND``, or when the loop
+    has no regular oscillation and `evidence` (the feature, log(1 + evidence)) is over
+    `evidence_alone`; no stiction when the score is at most 0.5 - ``UNDETERMINED_BAND``.
+    Shared by :func:`diagnose` and the fit of the weights and of the level, so that
+    the level is fitted under the rule it is used by.
+
+    Examples
+    --------
+    >>> verdict_code([0.9, 0.5, 0.1, 0.1], [0.0, 0.0, 4.0, 4.0],
+    ...              [False, False, False, True]).tolist()
+    [1, -1, 1, 0]
+    """
+    score = np.asarray(score, float)
+    by_score = np.where(np.abs(score - 0.5) < UNDETERMINED_BAND, -1,
+                        (score > 0.5).astype(int))
+    alone = (np.asarray(evidence, float) > evidence_alone) & ~np.asarray(oscillating, bool)
+    return np.where(alone, 1, by_score)
+
+
 def diagnose(record, *, weights=None, evidence_alone=EVIDENCE_ALONE):
     """Diagnose valve stiction in one loop record.
 
-    The verdict is stiction when the score is at least 0.5 + ``UNDETERMINED_BAND``, or
-    when the loop has no regular oscillation and the feature ``evidence``, log(1 +
-    evidence), is over `evidence_alone`; no stiction when the score is at most
-    0.5 - ``UNDETERMINED_BAND``; undetermined between.
+    The verdict follows :func:`verdict_code`: the score, and in a loop without a regular
+    oscillation the evidence alone over `evidence_alone`.
 
     Parameters
     ----------
@@ -260,12 +280,8 @@ def diagnose(record, *, weights=None, evidence_alone=EVIDENCE_ALONE):
                          f"decides), not {evidence_alone!r}")
     feats, fit, osc, q, samples = features(record)
     score = _score(feats, weights)
-    if feats["evidence"] > evidence_alone and not osc.oscillating:
-        verdict = True
-    elif abs(score - 0.5) < UNDETERMINED_BAND:
-        verdict = None
-    else:
-        verdict = bool(score > 0.5)
+    code = int(verdict_code(score, feats["evidence"], osc.oscillating, evidence_alone))
+    verdict = {1: True, 0: False, -1: None}[code]
     fs = fd = fs_std = fd_std = None
     if verdict is True:
         fs, fd, fs_std, fd_std = fit.fs, fit.fd, fit.fs_std, fit.fd_std
