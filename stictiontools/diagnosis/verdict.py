@@ -227,6 +227,22 @@ def verdict_code(score, evidence, oscillating, evidence_alone=EVIDENCE_ALONE):
     Shared by :func:`diagnose` and the fit of the weights and of the level, so that
     the level is fitted under the rule it is used by.
 
+    Parameters
+    ----------
+    score : float or array_like
+        The logistic score.
+    evidence : float or array_like
+        The feature ``evidence``, log(1 + evidence).
+    oscillating : bool or array_like
+        Thornhill's regular oscillation.
+    evidence_alone : float, default EVIDENCE_ALONE
+        The evidence over which a loop without a regular oscillation is sticky.
+
+    Returns
+    -------
+    ndarray of int
+        1, 0 or -1 per loop (0-d for scalars).
+
     Examples
     --------
     >>> verdict_code([0.9, 0.5, 0.1, 0.1], [0.0, 0.0, 4.0, 4.0],
