@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stictiontools.diagnosis import simulate_loop, write_csv
+
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
@@ -48,6 +50,29 @@ def test_diagnosis_benchmark_on_simulated_loops(capsys):
     assert sim["loops"] == 4 and 0.0 <= sim["detection_accuracy"] <= 1.0
     assert sum(n for row in sim["confusion"].values() for n in row.values()) == 4
     assert sim["time_per_3000_samples_s"]["max"] > 0
+
+
+def test_diagnosis_benchmark_on_loop_files(tmp_path, capsys):
+    # the ISDB and Pisa branches, on files written as a user's copies would be
+    isdb, pisa = tmp_path / "isdb", tmp_path / "pisa"
+    isdb.mkdir(), pisa.mkdir()
+    sticky = simulate_loop(30.0, 5.0, fs=6.0, fd=3.0, snr=20.0, seed=2, n=1200)
+    healthy = simulate_loop(40.0, 4.0, fs=0.0, fd=0.0, snr=20.0, seed=3, n=1500)
+    write_csv(sticky, isdb / "CHEMX.csv"), write_csv(healthy, isdb / "PAPY.csv")
+    (isdb / "labels.csv").write_text("loop,sector,label,second_label\n"
+                                     "CHEMX,CHEM,stiction,\nPAPY,PAP,no stiction,\n")
+    write_csv(sticky, pisa / "rec1.csv"), write_csv(sticky, pisa / "rec2.csv")
+    load("diagnosis").main(["--isdb", str(isdb), "--pisa", str(pisa), "--sim", "0",
+                            "--jobs", "1", "--json"])
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["isdb"]["loops"] == 2
+    assert out["isdb"]["confusion"]["stiction"]["stiction"] == 1
+    assert out["isdb"]["confusion"]["no stiction"]["no stiction"] == 1
+    assert out["isdb"]["balanced_accuracy"] == 1.0 and out["isdb"]["wrong"] == []
+    slowest = out["isdb_time"]["slowest"]
+    assert slowest["loop"] in ("CHEMX", "PAPY") and slowest["samples"] in (1200, 1500)
+    assert 0 < out["isdb_time"]["median_s"] <= out["isdb_time"]["max_s"]
+    assert out["pisa"]["stiction"] == [True, True] and out["pisa"]["cv_fs"] == 0.0
 
 
 def test_diagnosis_search_counts_against_the_defaults(capsys):

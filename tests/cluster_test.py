@@ -47,11 +47,10 @@ def test_sweep_on_a_local_cluster_equals_the_local_sweep(cluster, tmp_path):
 
 
 def test_diagnose_directory_on_the_cluster_equals_local(cluster, tmp_path, capsys):
-    from stictiontools.diagnosis import simulate_loop
-    from diagnosis_test import write_csv
+    from stictiontools.diagnosis import simulate_loop, write_csv
 
-    write_csv(tmp_path / "s.csv", simulate_loop(30.0, 5.0, fs=6.0, fd=3.0, seed=2))
-    write_csv(tmp_path / "h.csv", simulate_loop(40.0, 4.0, fs=0.0, fd=0.0, seed=3))
+    write_csv(simulate_loop(30.0, 5.0, fs=6.0, fd=3.0, seed=2), tmp_path / "s.csv")
+    write_csv(simulate_loop(40.0, 4.0, fs=0.0, fd=0.0, seed=3), tmp_path / "h.csv")
     assert main(["diagnose", str(tmp_path), "--json", "--no-progress", "--jobs", "1"]) == 0
     local = capsys.readouterr().out
     assert main(["diagnose", str(tmp_path), "--json", "--no-progress",

@@ -11,11 +11,12 @@ from stictiontools.diagnosis import (EVIDENCE_ALONE, WEAK_IMPROVEMENT, WEIGHTS,
                                      LoopRecord, curve_fit_index, detect_oscillation,
                                      diagnose, disturbed_loops, fit_hammerstein,
                                      he_positions, horch_index, random_loops, read_csv,
-                                     simulate_loop, within_tolerance)
+                                     simulate_loop, within_tolerance, write_csv)
 from stictiontools.diagnosis.verdict import UNDETERMINED_BAND
 
 
-def write_csv(path, rec, delim=",", header=("Time", "PV", "OP", "SP"), extra=False):
+def write_table(path, rec, delim=",", header=("Time", "PV", "OP", "SP"), extra=False):
+    """A CSV of other layouts than write_csv's: delimiter, header names, an extra column."""
     cols = [np.arange(rec.n) * rec.ts, rec.pv, rec.op, rec.sp]
     names = list(header)
     if extra:
@@ -300,7 +301,7 @@ def test_a_flagged_external_oscillation_is_marked_weak_evidence(
     assert sticky_diagnosis.stiction and not sticky_diagnosis.weak_evidence
     assert sticky_diagnosis.model.improvement > WEAK_IMPROVEMENT
     assert not healthy_diagnosis.weak_evidence
-    assert main(["diagnose", str(write_csv(tmp_path / "d.csv", rec)), "--no-progress"]) == 0
+    assert main(["diagnose", str(write_csv(rec, tmp_path / "d.csv")), "--no-progress"]) == 0
     assert "weak evidence: an oscillation from outside the loop" in capsys.readouterr().out
 
 
@@ -322,7 +323,7 @@ def test_a_quiet_sticky_loop_is_decided_by_the_evidence_alone(
     for bad in (np.nan, None, "3.2"):
         with pytest.raises(ValueError, match="evidence_alone must be a number"):
             diagnose(rec, evidence_alone=bad)
-    assert main(["diagnose", str(write_csv(tmp_path / "q.csv", rec)), "--no-progress"]) == 0
+    assert main(["diagnose", str(write_csv(rec, tmp_path / "q.csv")), "--no-progress"]) == 0
     assert "decided by the evidence alone" in capsys.readouterr().out
 
 
@@ -338,8 +339,32 @@ def test_an_undetermined_diagnosis_has_no_friction_but_its_model_has(sticky):
 
 
 # ---- readers --------------------------------------------------------------------------
+@pytest.mark.parametrize("delimiter, breaks", [(",", ()), (";", ()), (",", (1200, 2500))])
+def test_write_csv_reads_back_the_same_record(tmp_path, sticky, delimiter, breaks):
+    # PV in millionths: numbers in exponent form, which a decimal comma must survive
+    rec = LoopRecord("loop", sticky.pv * 1e-6, sticky.op, sticky.sp, ts=sticky.ts,
+                     breaks=breaks)
+    back = read_csv(write_csv(rec, tmp_path / "loop.csv", delimiter=delimiter))
+    for key in ("pv", "op", "sp"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(rec, key))
+    assert (back.name, back.ts, back.breaks) == ("loop", rec.ts, breaks)
+    text = (tmp_path / "loop.csv").read_text()
+    assert text.startswith(delimiter.join(("Time", "PV", "OP", "SP")))
+    assert ("." in text) == (delimiter == ",")
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"delimiter": "\t"}, "delimiter must be ',' or ';'"),
+    ({"record": "loop.csv"}, "record must be a LoopRecord"),
+])
+def test_write_csv_refuses_bad_arguments(tmp_path, sticky, kwargs, message):
+    args = {"record": sticky, "path": tmp_path / "x.csv", **kwargs}
+    with pytest.raises(ValueError, match=message):
+        write_csv(**args)
+
+
 def test_csv_reader_semicolons_any_case_extra_columns(tmp_path, sticky):
-    path = write_csv(tmp_path / "loop7.csv", sticky, delim=";",
+    path = write_table(tmp_path / "loop7.csv", sticky, delim=";",
                      header=("time", "Pv", "op", "sP"), extra=True)
     rec = read_csv(path)
     assert rec.name == "loop7" and rec.ts == 1.0 and rec.n == sticky.n
@@ -348,7 +373,7 @@ def test_csv_reader_semicolons_any_case_extra_columns(tmp_path, sticky):
 
 
 def test_csv_reader_decimal_commas_in_a_semicolon_file(tmp_path, sticky):
-    path = write_csv(tmp_path / "eu.csv", sticky, delim=";")
+    path = write_table(tmp_path / "eu.csv", sticky, delim=";")
     path.write_text(path.read_text().replace(".", ","))
     rec = read_csv(path)
     np.testing.assert_allclose(rec.pv, sticky.pv, rtol=1e-9)
@@ -360,7 +385,7 @@ def test_csv_reader_byte_order_mark_and_latin1(tmp_path, sticky, encoding):
     # spreadsheet exports: a byte-order mark before "Time" (which must still give the
     # sample time, not the default 1), a unit in Latin-1 in an extra column
     rec = LoopRecord("x", sticky.pv, sticky.op, sticky.sp, ts=2.5)
-    path = write_csv(tmp_path / "x.csv", rec, extra=True)
+    path = write_table(tmp_path / "x.csv", rec, extra=True)
     path.write_bytes(path.read_text().replace("Mode", "T [\u00b0C]", 1).encode(encoding))
     got = read_csv(path)
     assert got.ts == 2.5
@@ -388,7 +413,7 @@ def test_csv_reader_iso_datetimes_give_the_sample_time(tmp_path, sticky, start, 
     stamps = [t0 + timedelta(seconds=int(k)) for k in seconds]
     cells = [t.strftime(fmt) if fmt else t.isoformat(timespec="milliseconds")
              for t in stamps]
-    rec = read_csv(with_time_column(write_csv(tmp_path / "hist.csv", sticky), cells))
+    rec = read_csv(with_time_column(write_csv(sticky, tmp_path / "hist.csv"), cells))
     assert rec.ts == 1.0 and rec.n == sticky.n
     np.testing.assert_allclose(rec.pv, sticky.pv, rtol=1e-9)
 
@@ -396,7 +421,7 @@ def test_csv_reader_iso_datetimes_give_the_sample_time(tmp_path, sticky, start, 
 def test_a_time_that_is_neither_a_number_nor_a_datetime_is_refused(tmp_path, sticky):
     cells = [f"2024-05-01 12:{i // 60 % 60:02d}:{i % 60:02d}" for i in range(sticky.n)]
     cells[18] = "yesterday"
-    path = with_time_column(write_csv(tmp_path / "t.csv", sticky), cells)
+    path = with_time_column(write_csv(sticky, tmp_path / "t.csv"), cells)
     with pytest.raises(ValueError, match="row 19 is neither a number nor an ISO 8601"):
         read_csv(path)
 
@@ -408,7 +433,7 @@ def test_gaps_in_time_split_the_record_and_the_longest_run_is_diagnosed(
     # 5 sample times at sample 300 is an irregular stamp, not a gap
     pv = np.r_[healthy.pv[:700], sticky.pv[700:2600], healthy.pv[2600:]]
     op = np.r_[healthy.op[:700], sticky.op[700:2600], healthy.op[2600:]]
-    path = write_csv(tmp_path / "days.csv", LoopRecord("days", pv, op, sticky.sp))
+    path = write_csv(LoopRecord("days", pv, op, sticky.sp), tmp_path / "days.csv")
     steps = np.ones(sticky.n)
     steps[300], steps[700], steps[2600] = 5.0, 86400.0, -2 * 86400.0
     seconds = np.cumsum(np.r_[0.0, steps[1:]])
@@ -448,13 +473,13 @@ def test_bad_records_name_the_file_and_the_problem(tmp_path, sticky, problem, me
     path = tmp_path / f"{problem}.csv"
     rec = sticky
     if problem == "no_pv":
-        write_csv(path, rec, header=("Time", "Flow", "OP", "SP"))
+        write_table(path, rec, header=("Time", "Flow", "OP", "SP"))
     elif problem == "short":
-        write_csv(path, LoopRecord("s", rec.pv[:150], rec.op[:150]))
+        write_csv(LoopRecord("s", rec.pv[:150], rec.op[:150]), path)
         lines = path.read_text().splitlines()[:60]
         path.write_text("\n".join(lines) + "\n")
     else:
-        write_csv(path, rec)
+        write_csv(rec, path)
         lines = path.read_text().splitlines()
         cells = lines[10].split(",")
         cells[1] = "bad" if problem == "text" else ""
@@ -473,7 +498,7 @@ def test_a_constant_op_is_refused_by_name_and_a_rarely_moving_one_diagnosed(
         diagnose(manual)
     with pytest.raises(ValueError, match="op is constant"):
         fit_hammerstein(manual.op, manual.pv)
-    path = write_csv(tmp_path / "manual.csv", manual)
+    path = write_csv(manual, tmp_path / "manual.csv")
     assert main(["diagnose", str(path), "--no-progress"]) == 2
     # an OP that moves on 1 % of the samples has no 2-98 % range; its whole range
     # bounds the friction
@@ -531,8 +556,8 @@ def test_directory_without_csv_is_an_error(tmp_path, capsys):
 
 # ---- the command ------------------------------------------------------------------------
 def test_diagnose_command_json_over_a_directory(tmp_path, capsys, sticky, healthy):
-    write_csv(tmp_path / "a_sticky.csv", sticky)
-    write_csv(tmp_path / "b_healthy.csv", healthy)
+    write_csv(sticky, tmp_path / "a_sticky.csv")
+    write_csv(healthy, tmp_path / "b_healthy.csv")
     (tmp_path / "c_bad.csv").write_text("Time,OP\n1,2\n")
     plots = tmp_path / "plots"
     code = main(["diagnose", str(tmp_path), "--json", "--plot", str(plots),

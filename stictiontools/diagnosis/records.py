@@ -7,11 +7,12 @@ import csv
 import os
 from dataclasses import dataclass, field
 from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LoopRecord", "read_csv", "read_isdb", "loop_files", "MIN_SAMPLES",
-           "GAP_STEPS"]
+__all__ = ["LoopRecord", "read_csv", "write_csv", "read_isdb", "loop_files",
+           "MIN_SAMPLES", "GAP_STEPS"]
 
 #: Shortest record a diagnosis accepts: fewer samples cannot show a limit cycle.
 MIN_SAMPLES = 100
@@ -247,6 +248,68 @@ def read_csv(path, name=None):
     return LoopRecord(name, data["pv"], data["op"], data.get("sp"), ts, source=path,
                       breaks=breaks)
 
+
+def write_csv(record, path, *, delimiter=","):
+    """Write a loop record as a CSV file with columns Time, PV, OP, SP.
+
+    The form :func:`read_csv` reads, so that a simulated or edited record can go to
+    ``stictiontools diagnose``. Time is in seconds from 0; after each of
+    ``record.breaks`` it jumps by ``GAP_STEPS`` sample times more, so the file holds
+    the same runs. Numbers are written in full (the shortest text that reads back as
+    the same float); with ``delimiter=";"`` they take a decimal comma, as spreadsheet
+    programs of decimal-comma locales write such files.
+
+    Parameters
+    ----------
+    record : LoopRecord
+        The record to write.
+    path : str or os.PathLike
+        The CSV file (overwritten).
+    delimiter : {",", ";"}, default ","
+        Column separator.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        A record that is not a LoopRecord, a delimiter other than ``,`` or ``;``, or a
+        file that cannot be written.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> rec = LoopRecord("demo", pv=np.sin(np.arange(300) / 7), op=np.arange(300.0),
+    ...                  ts=2.0, breaks=(150,))
+    >>> path = write_csv(rec, os.path.join(tempfile.mkdtemp(), "demo.csv"))
+    >>> back = read_csv(path)
+    >>> all(np.array_equal(getattr(back, k), getattr(rec, k)) for k in ("pv", "op", "sp"))
+    True
+    >>> back.name, back.ts, back.breaks
+    ('demo', 2.0, (150,))
+    """
+    if not isinstance(record, LoopRecord):
+        raise ValueError(f"record must be a LoopRecord (got {type(record).__name__})")
+    if delimiter not in (",", ";"):
+        raise ValueError(f"delimiter must be ',' or ';' (got {delimiter!r})")
+    path = os.fspath(path)
+    k = np.arange(record.n)
+    runs_before = np.searchsorted(np.asarray(record.breaks, int), k, side="right")
+    time = (k + GAP_STEPS * runs_before) * record.ts
+    cell = (lambda v: repr(float(v)).replace(".", ",")) if delimiter == ";" else \
+        (lambda v: repr(float(v)))
+    lines = [delimiter.join(("Time", "PV", "OP", "SP"))]
+    lines += [delimiter.join(map(cell, row))
+              for row in zip(time, record.pv, record.op, record.sp)]
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write("\n".join(lines) + "\n")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot write ({exc.strerror})") from None
+    return Path(path)
 
 def read_isdb(path, sector=None):
     """Read the loops of the ISDB file ``isdb10.mat`` (Jelali and Huang, 2010).
