@@ -297,10 +297,13 @@ def write_csv(record, path, *, delimiter=","):
         raise ValueError(f"delimiter must be ',' or ';' (got {delimiter!r})")
     path = os.fspath(path)
     k = np.arange(record.n)
-    runs_before = np.searchsorted(np.asarray(record.breaks, int), k, side="right")
-    time = (k + GAP_STEPS * runs_before) * record.ts
-    cell = (lambda v: repr(float(v)).replace(".", ",")) if delimiter == ";" else \
-        (lambda v: repr(float(v)))
+    gaps_before = np.searchsorted(np.asarray(record.breaks, int), k, side="right")
+    time = (k + GAP_STEPS * gaps_before) * record.ts
+
+    def cell(v):
+        text = repr(float(v))     # the shortest text that reads back as the same float
+        return text.replace(".", ",") if delimiter == ";" else text
+
     lines = [delimiter.join(("Time", "PV", "OP", "SP"))]
     lines += [delimiter.join(map(cell, row))
               for row in zip(time, record.pv, record.op, record.sp)]
@@ -310,6 +313,7 @@ def write_csv(record, path, *, delimiter=","):
     except OSError as exc:
         raise ValueError(f"{path}: cannot write ({exc.strerror})") from None
     return Path(path)
+
 
 def read_isdb(path, sector=None):
     """Read the loops of the ISDB file ``isdb10.mat`` (Jelali and Huang, 2010).
