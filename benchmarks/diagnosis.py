@@ -140,16 +140,16 @@ def main(argv=None):
                           "wrong": [n for n, p, t in zip(names, pred, truth) if p is not t],
                           "weak_evidence": [n for n, (d, _, _) in zip(names, res)
                                             if d.weak_evidence]}
-        slow = int(np.argmax([t for _, t, _ in res]))
-        (start, stop), t_slow = res[slow][0].samples, res[slow][1]
-        report["isdb_time"] = {"max_s": t_slow,
-                               "median_s": float(np.median([t for _, t, _ in res])),
-                               "slowest": {"loop": names[slow], "samples": stop - start}}
-        slowest = report["isdb_time"]["slowest"]
+        times = [t for _, t, _ in res]
+        slow = int(np.argmax(times))
+        start, stop = res[slow][0].samples
+        slowest = {"loop": names[slow], "samples": stop - start}
+        report["isdb_time"] = {"max_s": times[slow], "median_s": float(np.median(times)),
+                               "slowest": slowest}
         print(f"ISDB: balanced accuracy {bacc:.3f} (TPR {tpr:.3f}, TNR {tnr:.3f}) on "
               f"{len(names)} loops; {report['isdb']['confusion']}; weak evidence: "
               f"{report['isdb']['weak_evidence']}; time per loop median "
-              f"{report['isdb_time']['median_s']:.2f} s, max {t_slow:.2f} s "
+              f"{np.median(times):.2f} s, max {times[slow]:.2f} s "
               f"({slowest['loop']}, {slowest['samples']} record samples)")
     if args.pisa:
         files = sorted(glob.glob(os.path.join(args.pisa, "*.csv")))

@@ -55,13 +55,16 @@ def test_diagnosis_benchmark_on_simulated_loops(capsys):
 def test_diagnosis_benchmark_on_loop_files(tmp_path, capsys):
     # the ISDB and Pisa branches, on files written as a user's copies would be
     isdb, pisa = tmp_path / "isdb", tmp_path / "pisa"
-    isdb.mkdir(), pisa.mkdir()
+    isdb.mkdir()
+    pisa.mkdir()
     sticky = simulate_loop(30.0, 5.0, fs=6.0, fd=3.0, snr=20.0, seed=2, n=1200)
     healthy = simulate_loop(40.0, 4.0, fs=0.0, fd=0.0, snr=20.0, seed=3, n=1500)
-    write_csv(sticky, isdb / "CHEMX.csv"), write_csv(healthy, isdb / "PAPY.csv")
+    write_csv(sticky, isdb / "CHEMX.csv")
+    write_csv(healthy, isdb / "PAPY.csv")
     (isdb / "labels.csv").write_text("loop,sector,label,second_label\n"
                                      "CHEMX,CHEM,stiction,\nPAPY,PAP,no stiction,\n")
-    write_csv(sticky, pisa / "rec1.csv"), write_csv(sticky, pisa / "rec2.csv")
+    for name in ("rec1.csv", "rec2.csv"):
+        write_csv(sticky, pisa / name)
     load("diagnosis").main(["--isdb", str(isdb), "--pisa", str(pisa), "--sim", "0",
                             "--jobs", "1", "--json"])
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -14,8 +14,9 @@ from .verdict import (Diagnosis, diagnose, features, WEIGHTS, WEAK_IMPROVEMENT,
                       EVIDENCE_ALONE)
 from .simloops import simulate_loop, random_loops, disturbed_loops, within_tolerance
 
-__all__ = ["LoopRecord", "read_csv", "write_csv", "read_isdb", "loop_files", "MIN_SAMPLES", "GAP_STEPS",
-           "Oscillation", "detect_oscillation", "acf", "horch_index", "curve_fit_index",
-           "HammersteinFit", "fit_hammerstein", "he_positions", "Diagnosis", "diagnose",
-           "features", "WEIGHTS", "WEAK_IMPROVEMENT", "EVIDENCE_ALONE", "simulate_loop",
-           "random_loops", "disturbed_loops", "within_tolerance"]
+__all__ = ["LoopRecord", "read_csv", "write_csv", "read_isdb", "loop_files",
+           "MIN_SAMPLES", "GAP_STEPS", "Oscillation", "detect_oscillation", "acf",
+           "horch_index", "curve_fit_index", "HammersteinFit", "fit_hammerstein",
+           "he_positions", "Diagnosis", "diagnose", "features", "WEIGHTS",
+           "WEAK_IMPROVEMENT", "EVIDENCE_ALONE", "simulate_loop", "random_loops",
+           "disturbed_loops", "within_tolerance"]
