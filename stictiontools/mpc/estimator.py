@@ -249,8 +249,6 @@ class ValveEKF(EKF):
         self.learning = True      #: False holds fD (and the valves) in every update
         from scipy.stats import chi2
         self._biased = chi2.ppf(0.99, model.p) * (1 - 0.9) / (1 + 0.9)
-        # the sticky valve positions and the fD offsets that move them
-        self._friction = np.r_[model.valves.sticky, np.arange(n + m, n + model.nd)]
         super().__init__(model, x0, d0, Q, R, P0, gate, max_rejections)
 
     def reset(self, x0, d0=None):
@@ -284,10 +282,15 @@ class ValveEKF(EKF):
         self._track(y)
         return out
 
+    def _friction_states(self):
+        """Indices of the sticky valve positions and of the fD offsets that move them."""
+        m = self.model
+        return np.r_[m.valves.sticky, np.arange(m.n + m.m, m.n + m.nd)]
+
     def _held(self, fn):
         """Run ``fn`` with the friction states held: known values in it (no covariance
         with anything), their own covariance block put back afterwards."""
-        st, k = self.state, self._friction
+        st, k = self.state, self._friction_states()
         Pk = st.P[np.ix_(k, k)].copy()
         st.P[k, :] = 0.0
         st.P[:, k] = 0.0
@@ -303,13 +306,13 @@ class ValveEKF(EKF):
         states (measured: the sticky valve's variance grew to 3e3 %^2 in a loop on a
         plant 0.7x the model), and the input disturbance of that valve, masked by it,
         would stop learning."""
-        if self.learning or not len(self._friction):
+        if self.learning or not len(self._friction_states()):
             return super().predict(u)
         return self._held(lambda: super(ValveEKF, self).predict(u))
 
     def _correct(self, y):
         m, st = self.model, self.state
-        k = self._friction
+        k = self._friction_states()
         Ca = np.hstack([m.C, np.zeros((m.p, m.nd))])
         yv = np.asarray(y, float)
         ok = np.isfinite(yv)
