@@ -365,7 +365,7 @@ def test_write_csv_refuses_bad_arguments(tmp_path, sticky, kwargs, message):
 
 def test_csv_reader_semicolons_any_case_extra_columns(tmp_path, sticky):
     path = write_table(tmp_path / "loop7.csv", sticky, delim=";",
-                     header=("time", "Pv", "op", "sP"), extra=True)
+                       header=("time", "Pv", "op", "sP"), extra=True)
     rec = read_csv(path)
     assert rec.name == "loop7" and rec.ts == 1.0 and rec.n == sticky.n
     np.testing.assert_allclose(rec.pv, sticky.pv, rtol=1e-9)
