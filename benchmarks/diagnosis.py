@@ -70,12 +70,13 @@ def _sim_report(n, seed, jobs):
     weak = sum(d.weak_evidence for (d, _, _), (_, fs, _) in zip(res, loops) if fs > 0)
     alone = sum(d.evidence_alone for d, _, _ in res)
     t3000 = [t for _, t, _ in res]
+    median, top = float(np.median(t3000)), float(np.max(t3000))
     print(f"simulated, seed {seed}: detection accuracy {np.mean(right):.3f}; fS, fD "
           f"within tolerance on {np.mean(ok):.3f} of sticky loops; healthy fS = 0 on "
           f"{np.mean(healthy_zero):.3f}; {weak} sticky loops found with weak evidence; "
           f"{alone} loops called sticky by the evidence alone; "
           f"time per 3000-sample loop median "
-          f"{np.median(t3000):.2f} s, max {np.max(t3000):.2f} s (1 BLAS thread)")
+          f"{median:.2f} s, max {top:.2f} s (1 BLAS thread)")
     return {"loops": len(loops), "seed": seed,
             "detection_accuracy": float(np.mean(right)),
             "quantified_within_tolerance": float(np.mean(ok)),
@@ -87,8 +88,7 @@ def _sim_report(n, seed, jobs):
                        "healthy_fs_zero": int(sum(healthy_zero)),
                        "found_with_weak_evidence": int(weak),
                        "stiction_by_evidence_alone": int(alone)},
-            "time_per_3000_samples_s": {"median": float(np.median(t3000)),
-                                        "max": float(np.max(t3000))}}
+            "time_per_3000_samples_s": {"median": median, "max": top}}
 
 
 def _disturbed_report(n, seed, jobs):
@@ -144,12 +144,13 @@ def main(argv=None):
         slow = int(np.argmax(times))
         start, stop = res[slow][0].samples
         slowest = {"loop": names[slow], "samples": stop - start}
-        report["isdb_time"] = {"max_s": times[slow], "median_s": float(np.median(times)),
+        median = float(np.median(times))
+        report["isdb_time"] = {"max_s": times[slow], "median_s": median,
                                "slowest": slowest}
         print(f"ISDB: balanced accuracy {bacc:.3f} (TPR {tpr:.3f}, TNR {tnr:.3f}) on "
               f"{len(names)} loops; {report['isdb']['confusion']}; weak evidence: "
               f"{report['isdb']['weak_evidence']}; time per loop median "
-              f"{np.median(times):.2f} s, max {times[slow]:.2f} s "
+              f"{median:.2f} s, max {times[slow]:.2f} s "
               f"({slowest['loop']}, {slowest['samples']} record samples)")
     if args.pisa:
         files = sorted(glob.glob(os.path.join(args.pisa, "*.csv")))
