@@ -9,7 +9,9 @@ simulated loops are random_loops(sim, seed) of each seed (default 7, 13 and 17: 
 loops; the benchmark's seed 11 is never trained on). Also printed: the level of
 EVIDENCE_ALONE (the largest log(1 + evidence) of a healthy training loop without a
 regular oscillation that the score does not call sticky, rounded up to a tenth), each
-seed's accuracy when it is left out of the training, and how often the sign of the
+seed's accuracy when it is left out of the training, ISDB's balanced accuracy with each
+of its industries (the ``sector`` column of labels.csv) left out in turn, the nearest
+this set comes to loops of plants never seen, and how often the sign of the
 score was right on the training loops inside the undetermined band. Every accuracy is
 the verdict's (verdict_code): the score, and the evidence alone over the level fixed
 on the same training loops.
@@ -89,7 +91,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     seeds = [int(v) for v in args.seeds.split(",")]
     with open(os.path.join(args.isdb, "labels.csv")) as fh:
-        labels = {r["loop"]: int(r["label"] == "stiction") for r in csv.DictReader(fh)}
+        rows = {r["loop"]: r for r in csv.DictReader(fh)}
+    labels = {n: int(r["label"] == "stiction") for n, r in rows.items()}
     names = sorted(labels)
     recs = [read_csv(os.path.join(args.isdb, n + ".csv")) for n in names]
     sims = [(seed, s) for seed in seeds for s in random_loops(args.sim, seed=seed)]
@@ -107,6 +110,12 @@ def main(argv=None):
         return predict(w_, X[out], level=level_)
 
     loo = np.array([held_out(np.arange(len(y)) == i)[0] for i in range(ni)])
+    sector = np.array([rows[n]["sector"] for n in names])
+    by_sector = np.empty(ni)
+    for sec in np.unique(sector):
+        # the sector's loops out, the simulated loops and every other sector in
+        out = np.r_[sector == sec, np.zeros(len(y) - ni, bool)]
+        by_sector[sector == sec] = held_out(out)
     left_out = {seed: float(np.mean(held_out(source == seed) == y[source == seed]))
                 for seed in seeds}
     p = score(w, X)
@@ -116,6 +125,11 @@ def main(argv=None):
            "evidence_alone": {"largest_passed": round(top, 3), "level": level},
            "isdb_balanced_accuracy": balanced(predict(w, X[:ni], level=level), y[:ni]),
            "isdb_loo_balanced_accuracy": balanced(loo, y[:ni]),
+           "isdb_sector_out_balanced_accuracy": balanced(by_sector, y[:ni]),
+           "isdb_sector_out_per_sector": {
+               sec: {"loops": int(np.sum(sector == sec)),
+                     "right": int(np.sum(by_sector[sector == sec] == y[:ni][sector == sec]))}
+               for sec in np.unique(sector)},
            "sim_accuracy": float(np.mean(predict(w, X[ni:], level=level) == y[ni:])),
            "sim_accuracy_seed_left_out": left_out,
            "band_loops": int(band.sum()),
