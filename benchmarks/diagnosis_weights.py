@@ -110,9 +110,11 @@ def main(argv=None):
         return predict(w_, X[out], level=level_)
 
     loo = np.array([held_out(np.arange(len(y)) == i)[0] for i in range(ni)])
-    sector = np.array([rows[n]["sector"] for n in names])
-    by_sector = np.empty(ni)
-    for sec in np.unique(sector):
+    # a labels file without the sector column has one group, and nothing to leave out
+    sector = np.array([rows[n].get("sector") or "all" for n in names])
+    groups = np.unique(sector) if len(np.unique(sector)) > 1 else ()
+    by_sector = np.full(ni, -1.0)
+    for sec in groups:
         # the sector's loops out, the simulated loops and every other sector in
         out = np.r_[sector == sec, np.zeros(len(y) - ni, bool)]
         by_sector[sector == sec] = held_out(out)
@@ -125,11 +127,12 @@ def main(argv=None):
            "evidence_alone": {"largest_passed": round(top, 3), "level": level},
            "isdb_balanced_accuracy": balanced(predict(w, X[:ni], level=level), y[:ni]),
            "isdb_loo_balanced_accuracy": balanced(loo, y[:ni]),
-           "isdb_sector_out_balanced_accuracy": balanced(by_sector, y[:ni]),
+           "isdb_sector_out_balanced_accuracy": (balanced(by_sector, y[:ni])
+                                                 if len(groups) else None),
            "isdb_sector_out_per_sector": {
                sec: {"loops": int(np.sum(sector == sec)),
                      "right": int(np.sum(by_sector[sector == sec] == y[:ni][sector == sec]))}
-               for sec in np.unique(sector)},
+               for sec in groups},
            "sim_accuracy": float(np.mean(predict(w, X[ni:], level=level) == y[ni:])),
            "sim_accuracy_seed_left_out": left_out,
            "band_loops": int(band.sum()),
