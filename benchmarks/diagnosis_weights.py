@@ -109,15 +109,19 @@ def main(argv=None):
         w_, level_ = fit_verdict(X[~out], y[~out])
         return predict(w_, X[out], level=level_)
 
-    loo = np.array([held_out(np.arange(len(y)) == i)[0] for i in range(ni)])
-    # a labels file without the sector column has one group, and nothing to leave out
-    sector = np.array([rows[n].get("sector") or "all" for n in names])
-    groups = np.unique(sector) if len(np.unique(sector)) > 1 else ()
-    by_sector = np.full(ni, -1.0)
-    for sec in groups:
-        # the sector's loops out, the simulated loops and every other sector in
-        out = np.r_[sector == sec, np.zeros(len(y) - ni, bool)]
-        by_sector[sector == sec] = held_out(out)
+    def by_group(group):
+        """The verdict on each ISDB loop, fitted without the ISDB loops of its group
+        (the simulated loops and every other group in)."""
+        pred = np.empty(ni)
+        for g in np.unique(group):
+            pred[group == g] = held_out(np.r_[group == g, np.zeros(len(y) - ni, bool)])
+        return pred
+
+    loo = by_group(np.arange(ni))
+    sector = np.array([rows[n].get("sector", "") for n in names])
+    groups = np.unique(sector)
+    split = len(groups) > 1          # without the sector column nothing is left out
+    by_sector = by_group(sector) if split else None
     left_out = {seed: float(np.mean(held_out(source == seed) == y[source == seed]))
                 for seed in seeds}
     p = score(w, X)
@@ -128,11 +132,11 @@ def main(argv=None):
            "isdb_balanced_accuracy": balanced(predict(w, X[:ni], level=level), y[:ni]),
            "isdb_loo_balanced_accuracy": balanced(loo, y[:ni]),
            "isdb_sector_out_balanced_accuracy": (balanced(by_sector, y[:ni])
-                                                 if len(groups) else None),
+                                                 if split else None),
            "isdb_sector_out_per_sector": {
                sec: {"loops": int(np.sum(sector == sec)),
                      "right": int(np.sum(by_sector[sector == sec] == y[:ni][sector == sec]))}
-               for sec in groups},
+               for sec in (groups if split else ())},
            "sim_accuracy": float(np.mean(predict(w, X[ni:], level=level) == y[ni:])),
            "sim_accuracy_seed_left_out": left_out,
            "band_loops": int(band.sum()),
